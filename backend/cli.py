@@ -1,0 +1,58 @@
+"""The ``interject`` command line: one entry point for demos, sweeps and benchmarks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(help="Interject: EVOI-querying robots, their simulations and user studies.", no_args_is_help=True)
+sweep_app = typer.Typer(help="Simulation sweeps with simulated experts (Pareto frontiers).", no_args_is_help=True)
+demo_app = typer.Typer(help="Short demonstrations that need nothing but this package.", no_args_is_help=True)
+app.add_typer(sweep_app, name="sweep")
+app.add_typer(demo_app, name="demo")
+
+
+@sweep_app.command("gridworld")
+def sweep_gridworld(
+    map_name: Annotated[str, typer.Option("--map", help="GridWorld variant: empty, maze or rooms.")],
+    out: Annotated[Path, typer.Option(help="CSV file to write, one row per (method, parameter).")],
+    plot: Annotated[Path | None, typer.Option(help="PNG file for the Pareto frontiers.")] = None,
+    episodes: Annotated[int, typer.Option(help="Episodes per (method, parameter) point.")] = 200,
+    seed: Annotated[int, typer.Option(help="Seed of the goal and answer randomness.")] = 0,
+    expert: Annotated[str, typer.Option(help="Simulated expert: 'boltzmann' or 'argmax'.")] = "boltzmann",
+    beta: Annotated[float, typer.Option(help="Precision of the robot's human model (and of a Boltzmann expert).")] = 10.0,
+    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+) -> None:
+    """Run the paper's GridWorld parameter grids for EVOI, Uncertainty and Random."""
+    from analysis.sweeps.gridworld import GridSweepConfig, run_gridworld_sweep
+
+    config = GridSweepConfig(map_name=map_name, episodes=episodes, seed=seed, expert=expert, beta=beta)
+    run_gridworld_sweep(config, out=out, plot=plot, workers=workers)
+
+
+@demo_app.command("gridworld")
+def demo_gridworld(
+    episodes: Annotated[int, typer.Option(help="Episodes per method.")] = 100,
+    seed: Annotated[int, typer.Option(help="Seed of the goal and answer randomness.")] = 0,
+) -> None:
+    """Run each method at the paper's setting on every GridWorld variant and print a table."""
+    from analysis.sweeps.gridworld import run_gridworld_demo
+
+    run_gridworld_demo(episodes=episodes, seed=seed)
+
+
+@app.command("bench")
+def bench(
+    name: Annotated[str | None, typer.Argument(help="One benchmark to run (default: all).")] = None,
+    out_dir: Annotated[Path, typer.Option(help="Folder for the JSON results.")] = Path("var/bench"),
+) -> None:
+    """Run benchmarks against their same-run baselines; print tables and write var/bench/<name>.json."""
+    from backend.bench import run_benchmarks
+
+    run_benchmarks(name, out_dir)
+
+
+if __name__ == "__main__":
+    app()
