@@ -12,6 +12,8 @@ sweep_app = typer.Typer(help="Simulation sweeps with simulated experts (Pareto f
 demo_app = typer.Typer(help="Short demonstrations that need nothing but this package.", no_args_is_help=True)
 app.add_typer(sweep_app, name="sweep")
 app.add_typer(demo_app, name="demo")
+protocol_app = typer.Typer(help="Study protocols: check a file, print the JSON Schema.", no_args_is_help=True)
+app.add_typer(protocol_app, name="protocol")
 
 
 @sweep_app.command("gridworld")
@@ -22,7 +24,9 @@ def sweep_gridworld(
     episodes: Annotated[int, typer.Option(help="Episodes per (method, parameter) point.")] = 200,
     seed: Annotated[int, typer.Option(help="Seed of the goal and answer randomness.")] = 0,
     expert: Annotated[str, typer.Option(help="Simulated expert: 'boltzmann' or 'argmax'.")] = "boltzmann",
-    beta: Annotated[float, typer.Option(help="Precision of the robot's human model (and of a Boltzmann expert).")] = 10.0,
+    beta: Annotated[
+        float, typer.Option(help="Precision of the robot's human model (and of a Boltzmann expert).")
+    ] = 10.0,
     workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
 ) -> None:
     """Run the paper's GridWorld parameter grids for EVOI, Uncertainty and Random."""
@@ -52,6 +56,26 @@ def bench(
     from backend.bench import run_benchmarks
 
     run_benchmarks(name, out_dir)
+
+
+@protocol_app.command("validate")
+def protocol_validate(
+    file: Annotated[Path, typer.Argument(help="Protocol YAML file.")],
+) -> None:
+    """Check a study protocol; print every problem with its line and column in the file."""
+    from backend.server.commands import validate_protocol_file
+
+    raise typer.Exit(validate_protocol_file(file))
+
+
+@protocol_app.command("schema")
+def protocol_schema(
+    out: Annotated[Path | None, typer.Option(help="File to write (default: standard output).")] = None,
+) -> None:
+    """Print the JSON Schema of study protocols (committed as study_protocols/protocol.schema.json)."""
+    from backend.server.commands import print_protocol_schema
+
+    print_protocol_schema(out)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,137 @@
+"""Errors the study server raises on bad input, and their one mapping to HTTP (and WebSocket close codes).
+
+::
+
+    ServerError                      500  (base; never raised for bad input)
+    ├── BadRequestError              400  malformed request (e.g. JSON that does not parse)
+    ├── AuthenticationError          401  missing, unknown or replaced token
+    ├── NotFoundError                404  no such study, page or episode (for this participant)
+    ├── ConflictError                409  out of order, already answered differently, already completed
+    ├── PayloadTooLargeError         413  body above the configured limit
+    └── InvalidInputError            422  well-formed but invalid values (survey answers out of range, ...)
+
+Every error response has the body ``{"error": code, "detail": message}`` (plus ``problems`` for 422) so
+a client can both branch on ``error`` and show ``detail``. A WebSocket closes with ``4000 + status``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+
+class ServerError(Exception):
+    """Base of the server's errors; ``code`` is a stable machine-readable name of the problem."""
+
+    status_code: ClassVar[int] = 500
+    default_code: ClassVar[str] = "server_error"
+
+    def __init__(self, detail: str, *, code: str | None = None, problems: list[dict[str, Any]] | None = None):
+        super().__init__(detail)
+        self.detail = detail
+        self.code = code or self.default_code
+        self.problems = problems
+
+    @property
+    def close_code(self) -> int:
+        """The WebSocket close code for this error (private-use range 4000-4999)."""
+        return 4000 + self.status_code
+
+
+class BadRequestError(ServerError):
+    status_code = 400
+    default_code = "bad_request"
+
+
+class AuthenticationError(ServerError):
+    status_code = 401
+    default_code = "not_authenticated"
+
+
+class NotFoundError(ServerError):
+    status_code = 404
+    default_code = "not_found"
+
+
+class ConflictError(ServerError):
+    status_code = 409
+    default_code = "conflict"
+
+
+class PayloadTooLargeError(ServerError):
+    status_code = 413
+    default_code = "payload_too_large"
+
+
+class InvalidInputError(ServerError):
+    status_code = 422
+    default_code = "invalid_input"
+
+
+class ErrorPublic(BaseModel):
+    """Body of every error response."""
+
+    error: str = Field(description="Stable name of the problem, e.g. 'page_not_current'.")
+    detail: str = Field(description="Human-readable explanation.")
+    problems: list[dict[str, Any]] | None = Field(None, description="Per-field problems of invalid input.")
+
+
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    status: {"model": ErrorPublic, "description": description}
+    for status, description in [
+        (400, "Malformed request"),
+        (401, "Missing or unknown token"),
+        (404, "Not found"),
+        (409, "Conflict with the stored state"),
+        (413, "Request body too large"),
+        (422, "Invalid input"),
+    ]
+}
+"""OpenAPI description of the error responses, attached to every router."""
+
+
+def error_body(status: int, code: str, detail: str, problems: list[dict[str, Any]] | None = None) -> JSONResponse:
+    """The one shape of error responses."""
+    content: dict[str, Any] = {"error": code, "detail": detail}
+    if problems is not None:
+        content["problems"] = problems
+    headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
+    return JSONResponse(status_code=status, content=content, headers=headers)
+
+
+def _problem(error: dict[str, Any]) -> dict[str, Any]:
+    location = ".".join(str(part) for part in error.get("loc", ()))
+    return {"location": location, "message": error.get("msg", "invalid"), "type": error.get("type", "invalid")}
+
+
+async def _server_error(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, ServerError)  # registered for ServerError only
+    return error_body(exc.status_code, exc.code, exc.detail, exc.problems)
+
+
+async def _validation_error(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    errors = list(exc.errors())
+    if any(error.get("type") == "json_invalid" for error in errors):
+        return error_body(400, "malformed_json", "the request body is not valid JSON")
+    problems = [_problem(error) for error in errors]
+    summary = "; ".join(f"{p['location']}: {p['message']}" for p in problems[:5])
+    return error_body(422, "invalid_input", f"invalid request: {summary}", problems)
+
+
+async def _http_error(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
+    return error_body(exc.status_code, code, str(exc.detail))
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    """Map every error to its response in one place."""
+    app.add_exception_handler(ServerError, _server_error)
+    app.add_exception_handler(RequestValidationError, _validation_error)
+    app.add_exception_handler(StarletteHTTPException, _http_error)
