@@ -43,7 +43,9 @@ def run() -> BenchResult:
     for n in SIZES:
         q = rng.normal(size=(n, N_ACTIONS))
         weights = rng.dirichlet(np.ones(n))
-        ours = median_seconds(lambda q=q, w=weights: strategy.decide(q, w, BETA, rng), repeats=2000 if n < 10000 else 300)
+        ours = median_seconds(
+            lambda q=q, w=weights: strategy.decide(q, w, BETA, rng), repeats=2000 if n < 10000 else 300
+        )
         baseline = median_seconds(lambda q=q, w=weights: reference_decision(q, w), repeats=max(3, 3000 // n))
         cases.append(BenchCase(f"N={n}, A={N_ACTIONS}", ours * 1e3, baseline * 1e3, "ms per decision"))
     return BenchResult("evoi", "per-pair loop over the literal Eq. 3 (backend.querying.evoi_reference)", cases)

@@ -141,7 +141,7 @@ class ContinuousEVOIStrategy(ContinuousStrategy):
     n_pairs: int = 200
     name: str = "evoi"
 
-    def decide(self, library, obs, weights, beta, rng):  # noqa: D102
+    def decide(self, library, obs, weights, beta, rng):
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
         scores = continuous_evoi(cands, weights, beta)
         best = int(np.argmax(scores))
@@ -162,7 +162,7 @@ class ContinuousUncertaintyStrategy(ContinuousStrategy):
     n_pairs: int = 200
     name: str = "uncertainty"
 
-    def decide(self, library, obs, weights, beta, rng):  # noqa: D102
+    def decide(self, library, obs, weights, beta, rng):
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
         q_star = cands.q[:, cands.mean_column]
         mean = weights @ q_star
@@ -203,7 +203,7 @@ class ContinuousRandomStrategy(ContinuousStrategy):
     n_pairs: int = 1
     name: str = "random"
 
-    def decide(self, library, obs, weights, beta, rng):  # noqa: D102
+    def decide(self, library, obs, weights, beta, rng):
         draw = float(rng.random())
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
         scores = np.array([draw])

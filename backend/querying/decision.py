@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
 
 
-class DecisionKind(str, Enum):
+class DecisionKind(StrEnum):
     """Whether the robot acts now or asks the person first."""
 
     ACT = "act"

@@ -18,10 +18,10 @@ row and is refused by the study server.
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 
 
-class RepeatRule(str, Enum):
+class RepeatRule(StrEnum):
     """How repeated questions at the same state are handled."""
 
     EXCLUDE = "exclude"

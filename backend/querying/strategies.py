@@ -85,7 +85,7 @@ class EVOIStrategy(DiscreteStrategy):
         if not np.isfinite(self.c) or self.c < 0:
             raise ValueRangeError(f"EVOI threshold c must be finite and non-negative, got {self.c!r}")
 
-    def decide(self, q, weights, beta, rng, excluded=()):  # noqa: D102 (documented on the base class)
+    def decide(self, q, weights, beta, rng, excluded=()):
         q, weights = check_library_inputs(q, weights, beta)
         n_actions = q.shape[1]
         first, second = unordered_pairs(n_actions)
@@ -121,7 +121,7 @@ class UncertaintyStrategy(DiscreteStrategy):
         if not np.isfinite(self.threshold) or self.threshold < 0:
             raise ValueRangeError(f"uncertainty threshold must be finite and non-negative, got {self.threshold!r}")
 
-    def decide(self, q, weights, beta, rng, excluded=()):  # noqa: D102
+    def decide(self, q, weights, beta, rng, excluded=()):
         q, weights = check_library_inputs(q, weights, beta)
         expected_q = weights @ q
         variance = weights @ (q - expected_q) ** 2
@@ -146,7 +146,7 @@ class RandomStrategy(DiscreteStrategy):
         if not 0.0 <= self.p <= 1.0:
             raise ValueRangeError(f"query probability p must lie in [0, 1], got {self.p!r}")
 
-    def decide(self, q, weights, beta, rng, excluded=()):  # noqa: D102
+    def decide(self, q, weights, beta, rng, excluded=()):
         q, weights = check_library_inputs(q, weights, beta)
         expected_q = weights @ q
         draw = float(rng.random())
