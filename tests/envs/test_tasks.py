@@ -1,0 +1,128 @@
+"""The task space: prior, encoding, and the stated-preferences rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydantic import ValidationError
+
+from backend.envs.errors import TaskError
+from backend.envs.tasks import (
+    ENCODING_SIZE,
+    LANES_COUNT,
+    PRIOR_RANGES,
+    DrivingTask,
+    StatedPreferences,
+    default_task,
+    encode_tasks,
+    make_task,
+    sample_task,
+    sample_tasks,
+    task_from_preferences,
+)
+
+
+def test_field_bounds_repeat_the_prior_ranges() -> None:
+    for name, (low, high) in PRIOR_RANGES.items():
+        metadata = {type(m).__name__: m for m in DrivingTask.model_fields[name].metadata}
+        assert metadata["Ge"].ge == low
+        assert metadata["Le"].le == high
+
+
+def test_prior_samples_lie_in_their_ranges_and_cover_every_lane(rng: np.random.Generator) -> None:
+    tasks = sample_tasks(rng, 400)
+    assert {task.preferred_lane for task in tasks} == set(range(LANES_COUNT))
+    for name, (low, high) in PRIOR_RANGES.items():
+        values = np.array([getattr(task, name) for task in tasks])
+        assert values.min() >= low and values.max() <= high
+        # uniform on the range: the mean is near the middle (SE of 400 uniform draws is 0.0144 of the width)
+        assert abs(values.mean() - (low + high) / 2) < 0.06 * (high - low)
+
+
+def test_sampling_is_reproducible_from_the_generator() -> None:
+    first = sample_tasks(np.random.default_rng(5), 3)
+    second = sample_tasks(np.random.default_rng(5), 3)
+    assert first == second
+    assert sample_task(np.random.default_rng(6)) != first[0]
+
+
+def test_encoding_layout() -> None:
+    task = make_task(
+        preferred_lane=2,
+        lane_weight=0.15,
+        desired_speed=20.0,
+        speed_tolerance=10.0,
+        speed_weight=0.3,
+        lane_change_penalty=0.05,
+        accel_change_penalty=0.2,
+        following_distance=30.0,
+    )
+    expected = [0, 0, 1, 0, 0.5, 0.0, 1.0, 0.5, 0.25, 1.0, 0.5]
+    np.testing.assert_allclose(task.encode(), expected, atol=1e-7)
+    assert task.encode().dtype == np.float32
+    assert encode_tasks([task, default_task()]).shape == (2, ENCODING_SIZE)
+    assert encode_tasks([]).shape == (0, ENCODING_SIZE)
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_encoding_round_trips_and_stays_in_the_unit_box(seed: int) -> None:
+    task = sample_task(np.random.default_rng(seed))
+    vector = task.encode()
+    assert vector.shape == (ENCODING_SIZE,)
+    assert vector.min() >= 0.0 and vector.max() <= 1.0
+    decoded = DrivingTask.decode(vector)
+    assert decoded.preferred_lane == task.preferred_lane
+    for name, (low, high) in PRIOR_RANGES.items():
+        assert getattr(decoded, name) == pytest.approx(getattr(task, name), abs=1e-6 * (high - low))
+
+
+def test_out_of_range_tasks_and_encodings_are_rejected() -> None:
+    fields = default_task().model_dump()
+    with pytest.raises(TaskError):
+        make_task(**{**fields, "desired_speed": 35.0})
+    with pytest.raises(TaskError):
+        make_task(**{**fields, "preferred_lane": 4})
+    with pytest.raises(TaskError):
+        DrivingTask.decode(np.zeros(3))
+    with pytest.raises(TaskError):
+        sample_tasks(np.random.default_rng(0), -1)
+
+
+@pytest.mark.parametrize(("priority", "lane_weight", "speed_weight"), [("lane", 0.3, 0.2), ("speed", 0.075, 0.5)])
+def test_stated_preferences_map_by_the_documented_rule(priority: str, lane_weight: float, speed_weight: float) -> None:
+    task = task_from_preferences(StatedPreferences(preferred_lane=1, preferred_speed=27.5, priority=priority))
+    assert task == DrivingTask(
+        preferred_lane=1,
+        lane_weight=lane_weight,
+        desired_speed=27.5,
+        speed_tolerance=7.0,
+        speed_weight=speed_weight,
+        lane_change_penalty=0.1,
+        accel_change_penalty=0.1,
+        following_distance=30.0,
+    )
+
+
+def test_stated_priority_decides_which_term_dominates() -> None:
+    lane_first = task_from_preferences(StatedPreferences(preferred_lane=0, preferred_speed=20, priority="lane"))
+    speed_first = task_from_preferences(StatedPreferences(preferred_lane=0, preferred_speed=20, priority="speed"))
+    assert lane_first.lane_weight > lane_first.speed_weight * 1.4
+    assert speed_first.speed_weight > speed_first.lane_weight * 6
+    assert lane_first.lane_weight > speed_first.lane_weight
+    assert speed_first.speed_weight > lane_first.speed_weight
+
+
+@pytest.mark.parametrize(
+    "answers",
+    [
+        {"preferred_lane": 0, "preferred_speed": 19.9, "priority": "lane"},
+        {"preferred_lane": 4, "preferred_speed": 25, "priority": "lane"},
+        {"preferred_lane": 0, "preferred_speed": 25, "priority": "comfort"},
+    ],
+)
+def test_stated_preferences_outside_the_survey_are_rejected(answers: dict) -> None:
+    with pytest.raises(ValidationError):
+        StatedPreferences(**answers)
