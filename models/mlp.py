@@ -10,6 +10,7 @@ same weights through torch, the reference the fast path is tested against.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,17 +42,18 @@ class TaskConditionedMLP:
         in_dim = layers[0].weight.shape[1]
         if not 0 < obs_dim < in_dim:
             raise NetworkFormatError(f"obs_dim must lie in (0, {in_dim}), got {obs_dim}")
-        for before, after in zip(layers, layers[1:], strict=False):
+        for before, after in itertools.pairwise(layers):
             if after.weight.shape[1] != before.weight.shape[0]:
                 raise NetworkFormatError("consecutive layers do not fit together")
         self.layers = [
-            DenseLayer(np.ascontiguousarray(l.weight, np.float32), l.bias.astype(np.float32)) for l in layers
+            DenseLayer(np.ascontiguousarray(layer.weight, np.float32), layer.bias.astype(np.float32))
+            for layer in layers
         ]
         self.obs_dim = obs_dim
         first = self.layers[0].weight
         self._w_obs = np.ascontiguousarray(first[:, :obs_dim].T)
         self._w_task = np.ascontiguousarray(first[:, obs_dim:].T)
-        self._later = [(np.ascontiguousarray(l.weight.T), l.bias) for l in self.layers[1:]]
+        self._later = [(np.ascontiguousarray(layer.weight.T), layer.bias) for layer in self.layers[1:]]
 
     @property
     def task_dim(self) -> int:

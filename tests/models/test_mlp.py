@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -19,7 +21,7 @@ def random_network(rng: np.random.Generator) -> TaskConditionedMLP:
     sizes = [OBS_DIM + TASK_DIM, 32, 16, N_ACTIONS]
     layers = [
         DenseLayer(rng.normal(size=(o, i)).astype(np.float32), rng.normal(size=o).astype(np.float32))
-        for i, o in zip(sizes, sizes[1:], strict=False)
+        for i, o in itertools.pairwise(sizes)
     ]
     return TaskConditionedMLP(layers, OBS_DIM)
 
