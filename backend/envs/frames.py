@@ -3,9 +3,13 @@
 highway-env draws with pygame; off screen that needs ``SDL_VIDEODRIVER=offscreen`` (under ``dummy`` every frame
 comes out black). The env captures the frames of all 15 sub-steps of a policy step
 (:attr:`~backend.envs.highway.InterjectHighwayEnv.frames`); :class:`FrameEncoder` turns each into bytes for a
-binary WebSocket message. JPEG is the default codec: measured on the paper's 600 x 150 view (see
-docs/driving.md and ``make bench BENCH=road``) it is both the smallest and the fastest to encode of the
-codecs OpenCV ships that every browser decodes.
+binary WebSocket message.
+
+The codec was chosen by measurement on the paper's 600 x 150 view (docs/driving.md; ``make bench BENCH=road``
+repeats it): the scene is flat colour, so lossless PNG with zlib level 3 and no row filter is about 2.3 kB a
+frame in about 0.4 ms, four times smaller than JPEG at quality 80 (9 kB, 0.25 ms) and free of its ringing
+around lane markings; WebP is as small but ten times slower to encode (4-6 ms). PNG is therefore the default,
+and JPEG and WebP stay available.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from typing import Literal
 
 import cv2
 import numpy as np
+import pygame
 
 from backend.envs.errors import EnvError
 
@@ -34,22 +39,34 @@ def ensure_offscreen_video() -> None:
     os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 
 
+def grab_frame(viewer: object) -> np.ndarray:
+    """The viewer's current picture as a C-contiguous H x W x 3 RGB array.
+
+    Equal to highway-env's ``EnvViewer.get_image()`` (same surface), but read row-major in one copy: the stock
+    call returns a transposed view whose later copy (for encoding) costs more than drawing the frame.
+    """
+    surface = viewer.screen if viewer.config["render_agent"] and not viewer.offscreen else viewer.sim_surface
+    pixels = np.frombuffer(pygame.image.tobytes(surface, "RGB"), dtype=np.uint8)
+    return pixels.reshape(surface.get_height(), surface.get_width(), 3)
+
+
 @dataclass(frozen=True)
 class FrameEncoder:
     """Encodes RGB frames (H x W x 3, uint8) into one image file each.
 
-    :param codec: ``jpeg`` (default), ``webp`` or ``png``.
-    :param quality: 1..100 for jpeg and webp (ignored for png, which is lossless at compression level 1).
+    :param codec: ``png`` (default, lossless), ``jpeg`` or ``webp``.
+    :param quality: 1..100 for jpeg and webp; for png the zlib level, 0..9.
     """
 
-    codec: Codec = "jpeg"
-    quality: int = 80
+    codec: Codec = "png"
+    quality: int = 3
 
     def __post_init__(self) -> None:
         if self.codec not in MIME_TYPES:
             raise EnvError(f"unknown codec {self.codec!r}; choose from {', '.join(MIME_TYPES)}")
-        if not 1 <= self.quality <= 100:
-            raise EnvError("quality must lie in 1..100")
+        allowed = range(0, 10) if self.codec == "png" else range(1, 101)
+        if self.quality not in allowed:
+            raise EnvError(f"quality of {self.codec} must lie in {allowed.start}..{allowed.stop - 1}")
 
     @property
     def mime_type(self) -> str:
@@ -60,7 +77,7 @@ class FrameEncoder:
             return [cv2.IMWRITE_JPEG_QUALITY, self.quality]
         if self.codec == "webp":
             return [cv2.IMWRITE_WEBP_QUALITY, self.quality]
-        return [cv2.IMWRITE_PNG_COMPRESSION, 1]
+        return [cv2.IMWRITE_PNG_COMPRESSION, self.quality, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
 
     def encode(self, frame: np.ndarray) -> bytes:
         """One RGB frame as the bytes of an image file."""

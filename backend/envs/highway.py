@@ -37,12 +37,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.envs.registration import register, registry
 from highway_env import utils
+from highway_env.envs.common.graphics import EnvViewer
 from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.road import Road, RoadNetwork
 
 from backend.envs.errors import EnvError, SnapshotError
 from backend.envs.fastroad import FastRoad
-from backend.envs.frames import ensure_offscreen_video
+from backend.envs.frames import ensure_offscreen_video, grab_frame
 from backend.envs.tasks import ENCODING_SIZE, LANES_COUNT, DrivingTask, default_task, sample_task
 
 ENV_ID = "interject/Highway-v0"
@@ -256,7 +257,16 @@ class InterjectHighwayEnv(HighwayEnv):
         if self.record_traffic:
             self.traffic.append(traffic_state(self.road))
         if self.capture_frames and self.render_mode == "rgb_array":
-            self.frames.append(self.render())
+            self.frames.append(self.capture_frame())
+
+    def capture_frame(self) -> np.ndarray:
+        """Draw the current state off screen; the same picture as ``render()``, as a contiguous RGB array."""
+        if self.render_mode != "rgb_array":
+            raise EnvError('frames need render_mode="rgb_array"')
+        if self.viewer is None:
+            self.viewer = EnvViewer(self)
+        self.viewer.display()
+        return grab_frame(self.viewer)
 
     # -- reward ---------------------------------------------------------------------------------------------
 
