@@ -109,13 +109,11 @@ def _problem(error: dict[str, Any]) -> dict[str, Any]:
     return {"location": location, "message": error.get("msg", "invalid"), "type": error.get("type", "invalid")}
 
 
-async def _server_error(_: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, ServerError)  # registered for ServerError only
+async def _server_error(_: Request, exc: ServerError) -> JSONResponse:
     return error_body(exc.status_code, exc.code, exc.detail, exc.problems)
 
 
-async def _validation_error(_: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, RequestValidationError)
+async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
     errors = list(exc.errors())
     if any(error.get("type") == "json_invalid" for error in errors):
         return error_body(400, "malformed_json", "the request body is not valid JSON")
@@ -124,14 +122,13 @@ async def _validation_error(_: Request, exc: Exception) -> JSONResponse:
     return error_body(422, "invalid_input", f"invalid request: {summary}", problems)
 
 
-async def _http_error(_: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, StarletteHTTPException)
+async def _http_error(_: Request, exc: StarletteHTTPException) -> JSONResponse:
     code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
     return error_body(exc.status_code, code, str(exc.detail))
 
 
 def install_error_handlers(app: FastAPI) -> None:
     """Map every error to its response in one place."""
-    app.add_exception_handler(ServerError, _server_error)
-    app.add_exception_handler(RequestValidationError, _validation_error)
-    app.add_exception_handler(StarletteHTTPException, _http_error)
+    app.add_exception_handler(ServerError, _server_error)  # type: ignore[arg-type]
+    app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
+    app.add_exception_handler(StarletteHTTPException, _http_error)  # type: ignore[arg-type]

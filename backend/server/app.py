@@ -1,0 +1,57 @@
+"""The FastAPI application: built ready to serve (database migrated, study registered) before it listens."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.routing import APIRoute
+
+from backend.server.db.engine import Database
+from backend.server.db.migrate import upgrade_database
+from backend.server.errors import install_error_handlers
+from backend.server.middleware import BodySizeLimit
+from backend.server.protocol import LoadedProtocol, load_protocol
+from backend.server.routes import admin, meta, participant
+from backend.server.services.studies import ProtocolCache, register_study
+from backend.server.settings import Settings
+from backend.server.state import ServerState
+
+
+def _operation_id(route: APIRoute) -> str:
+    """Operation ids are the route functions' names (``enter_study``), so a generated client reads well."""
+    return route.name
+
+
+def create_app(settings: Settings | None = None, loaded: LoadedProtocol | None = None) -> FastAPI:
+    """Migrate the database, register the protocol's study and return the app (raises on any setup problem)."""
+    settings = settings or Settings()
+    loaded = loaded or load_protocol(settings.protocol_path)
+    admin_token, _ = settings.ensure_admin_token()
+    db = Database(settings.resolved_database_url, busy_timeout_s=settings.sqlite_busy_timeout_s)
+    upgrade_database(db.engine)
+    with db.session(write=True) as session:
+        register_study(session, loaded)
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        yield
+        db.dispose()
+
+    app = FastAPI(
+        title="Interject study server",
+        version="1",
+        summary="Participants take part in preference-querying driving studies; researchers watch and export.",
+        lifespan=lifespan,
+        generate_unique_id_function=_operation_id,
+    )
+    app.state.interject = ServerState(
+        settings=settings, db=db, protocols=ProtocolCache(), admin_token=admin_token, study_slug=loaded.protocol.slug
+    )
+    install_error_handlers(app)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.include_router(meta.router)
+    app.include_router(participant.router)
+    app.include_router(admin.router)
+    return app

@@ -1,0 +1,122 @@
+"""Researcher API: every route needs the admin token (``Authorization: Bearer <admin token>``)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query
+from fastapi.responses import Response
+
+from backend.server.deps import AdminDep, NowDep, SessionDep, StateDep
+from backend.server.errors import ERROR_RESPONSES
+from backend.server.export import (
+    MEDIA_TYPES,
+    ExportFormat,
+    ExportTableName,
+    data_dictionary,
+    export_bundle,
+    export_table,
+)
+from backend.server.schemas import (
+    DataDictionaryPublic,
+    LinkCreate,
+    LinksPublic,
+    ParticipantAdminPublic,
+    StudyAdminPublic,
+    StudyDetailPublic,
+    StudySummaryPublic,
+    StudyUpdate,
+)
+from backend.server.services import admin
+from backend.server.services.studies import get_study
+
+router = APIRouter(prefix="/api/v1/admin", tags=["admin"], dependencies=[AdminDep], responses=ERROR_RESPONSES)
+
+SlugPath = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9-]{0,62}$", description="The study's URL name.")]
+FILE_RESPONSES = {
+    200: {"content": {media: {"schema": {"type": "string", "format": "binary"}} for media in MEDIA_TYPES.values()}}
+}
+
+
+@router.get("/studies", response_model=list[StudyAdminPublic])
+def list_studies(session: SessionDep, state: StateDep, now: NowDep) -> list[StudyAdminPublic]:
+    """Every stored study with its participants by status."""
+    return admin.list_studies(session, state.protocols, now)
+
+
+@router.get("/studies/{slug}", response_model=StudyDetailPublic)
+def get_study_detail(slug: SlugPath, session: SessionDep, state: StateDep, now: NowDep) -> StudyDetailPublic:
+    """Conditions, balance of the condition orders, progress per condition, live sessions."""
+    study = get_study(session, slug)
+    return admin.study_detail(session, study, state.protocols.protocol_of(study), now)
+
+
+@router.patch("/studies/{slug}", response_model=StudyAdminPublic)
+def update_study(
+    slug: SlugPath, body: StudyUpdate, session: SessionDep, state: StateDep, now: NowDep
+) -> StudyAdminPublic:
+    """Open or close the study to new participants (those inside can still finish)."""
+    study = get_study(session, slug, lock=True)
+    admin.set_open(session, study, body.is_open)
+    return admin.study_admin(session, study, state.protocols.protocol_of(study), now)
+
+
+@router.get("/studies/{slug}/participants", response_model=list[ParticipantAdminPublic])
+def list_participants(
+    slug: SlugPath, session: SessionDep, state: StateDep, now: NowDep
+) -> list[ParticipantAdminPublic]:
+    """Every participant with status (drop-outs included), condition order and progress."""
+    study = get_study(session, slug)
+    return admin.list_participants(session, study, state.protocols.protocol_of(study), now)
+
+
+@router.post("/studies/{slug}/links", response_model=LinksPublic, status_code=201)
+def create_links(slug: SlugPath, body: LinkCreate, session: SessionDep, state: StateDep) -> LinksPublic:
+    """Generate one-time links; each admits one participant (who may come back with it)."""
+    study = get_study(session, slug)
+    return admin.create_links(session, study, body.count, body.note, state.settings.base_url)
+
+
+@router.get("/studies/{slug}/summary", response_model=StudySummaryPublic)
+def get_study_summary(slug: SlugPath, session: SessionDep, state: StateDep, now: NowDep) -> StudySummaryPublic:
+    """Completion, attention checks, episodes, queries per condition and Likert means with standard errors."""
+    study = get_study(session, slug)
+    return admin.study_summary(session, study, state.protocols.protocol_of(study), now)
+
+
+@router.get("/data-dictionary", response_model=DataDictionaryPublic)
+def get_data_dictionary() -> DataDictionaryPublic:
+    """Every exported table and column with type and description (units in brackets)."""
+    return data_dictionary()
+
+
+@router.get("/studies/{slug}/export/{table}", response_class=Response, responses=FILE_RESPONSES)
+def export_study_table(
+    slug: SlugPath,
+    table: ExportTableName,
+    session: SessionDep,
+    fmt: Annotated[ExportFormat, Query(alias="format")] = ExportFormat.CSV,
+) -> Response:
+    """One table of the study as CSV or Parquet; every row stamped with the protocol's sha256."""
+    study = get_study(session, slug)
+    content = export_table(session, study, table.value, fmt)
+    filename = f"{study.slug}-{table.value}.{fmt.value}"
+    return Response(
+        content, media_type=MEDIA_TYPES[fmt], headers={"Content-Disposition": f'attachment; filename="{filename}"'}
+    )
+
+
+@router.get(
+    "/studies/{slug}/export.zip",
+    response_class=Response,
+    responses={200: {"content": {"application/zip": {"schema": {"type": "string", "format": "binary"}}}}},
+)
+def export_study_bundle(slug: SlugPath, session: SessionDep, now: NowDep) -> Response:
+    """Every table as CSV and Parquet, the data dictionary and the protocol, in one zip."""
+    study = get_study(session, slug)
+    filename = f"{study.slug}-export.zip"
+    return Response(
+        export_bundle(session, study, now),
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )

@@ -1,0 +1,90 @@
+"""Participant API: entering a study and going through its pages. Every route acts on the token's participant."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path
+
+from backend.server.deps import NowDep, ParticipantDep, SessionDep, StateDep
+from backend.server.errors import ERROR_RESPONSES
+from backend.server.schemas import (
+    ClientEventsCreate,
+    ClientEventsPublic,
+    ConsentCreate,
+    EntryCreate,
+    EntryPublic,
+    EpisodePublic,
+    PageAckCreate,
+    ParticipantStatePublic,
+    StudyPublic,
+    SurveyCreate,
+)
+from backend.server.services import entry, events, progress, views
+from backend.server.services.episodes import participant_episode
+from backend.server.services.studies import get_study
+
+router = APIRouter(prefix="/api/v1", tags=["participant"], responses=ERROR_RESPONSES)
+
+SlugPath = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9-]{0,62}$", description="The study's URL name.")]
+PagePath = Annotated[str, Path(pattern=r"^[a-z0-9-]{1,40}$", description="A page id of the plan.")]
+EpisodePath = Annotated[str, Path(pattern=r"^[0-9a-f]{24}$", description="An episode's opaque id.")]
+
+
+@router.get("/studies/{slug}", response_model=StudyPublic)
+def get_public_study(slug: SlugPath, session: SessionDep, state: StateDep) -> StudyPublic:
+    """What the landing page needs: the study's title and how it is entered."""
+    study = get_study(session, slug)
+    return views.study_public(study, state.protocols.protocol_of(study))
+
+
+@router.post("/studies/{slug}/entries", response_model=EntryPublic)
+def enter_study(slug: SlugPath, body: EntryCreate, session: SessionDep, state: StateDep, now: NowDep) -> EntryPublic:
+    """Enter (or come back to) a study; returns a fresh token and the whole plan."""
+    ctx, token, resumed = entry.enter_study(session, state.protocols, slug, body, now)
+    return EntryPublic(token=token, resumed=resumed, state=views.participant_state(session, ctx))
+
+
+@router.get("/participant/state", response_model=ParticipantStatePublic)
+def get_participant_state(ctx: ParticipantDep, session: SessionDep) -> ParticipantStatePublic:
+    """The plan and the current page (for resuming after a reload)."""
+    return views.participant_state(session, ctx)
+
+
+@router.post("/participant/consent", response_model=ParticipantStatePublic)
+def give_consent(body: ConsentCreate, ctx: ParticipantDep, session: SessionDep, now: NowDep) -> ParticipantStatePublic:
+    """Agree to take part, or decline (which ends the study for this participant)."""
+    progress.give_consent(session, ctx, body, now)
+    return views.participant_state(session, ctx)
+
+
+@router.post("/participant/pages/{page_id}/ack", response_model=ParticipantStatePublic)
+def acknowledge_page(
+    page_id: PagePath, body: PageAckCreate, ctx: ParticipantDep, session: SessionDep, now: NowDep
+) -> ParticipantStatePublic:
+    """Mark an instructions page as read."""
+    progress.acknowledge_page(session, ctx, page_id, body, now)
+    return views.participant_state(session, ctx)
+
+
+@router.post("/participant/surveys/{page_id}", response_model=ParticipantStatePublic)
+def submit_survey(
+    page_id: PagePath, body: SurveyCreate, ctx: ParticipantDep, session: SessionDep, now: NowDep
+) -> ParticipantStatePublic:
+    """Submit a survey page; stored once, an identical resend is accepted, a different one refused."""
+    progress.submit_survey(session, ctx, page_id, body, now)
+    return views.participant_state(session, ctx)
+
+
+@router.get("/participant/episodes/{episode_id}", response_model=EpisodePublic)
+def get_episode(episode_id: EpisodePath, ctx: ParticipantDep, session: SessionDep) -> EpisodePublic:
+    """One of this participant's episodes."""
+    return views.episode_public(ctx, participant_episode(session, ctx, episode_id))
+
+
+@router.post("/participant/events", response_model=ClientEventsPublic)
+def record_client_events(
+    body: ClientEventsCreate, ctx: ParticipantDep, session: SessionDep, now: NowDep
+) -> ClientEventsPublic:
+    """Store focus, visibility and reconnect events (each event_id once)."""
+    return events.record_events(session, ctx, body, now)

@@ -1,0 +1,307 @@
+"""Request and response models of the HTTP API, apart from the tables (``XCreate`` in, ``XPublic`` out).
+
+Nothing in a participant-facing model can carry a condition's id, method or parameters: episodes and
+block surveys are named by their block label only ("Car B").
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr, field_validator
+
+from backend.server.protocol import SurveyItem
+
+ExternalId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,128}$")]
+Code = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{8,64}$")]
+PageId = Annotated[str, Field(pattern=r"^[a-z0-9-]{1,40}$")]
+OpaqueId = Annotated[str, Field(pattern=r"^[0-9a-f]{24}$")]
+ItemKey = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,39}$")]
+PageTime = Annotated[float, Field(ge=0, le=7 * 24 * 3600 * 1000, description="Time the page was open [ms].")]
+AnswerValue = StrictInt | StrictFloat | Annotated[StrictStr, Field(max_length=5000)]
+
+
+class RequestModel(BaseModel):
+    """Requests refuse unknown fields, so a misspelt field is an error rather than silently ignored."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+# ---- participant side -------------------------------------------------------------------------------------
+
+
+class EntryModesPublic(BaseModel):
+    prolific: bool
+    links: bool
+    anonymous: bool
+
+
+class StudyPublic(BaseModel):
+    slug: str
+    title: str
+    is_open: bool
+    entry: EntryModesPublic
+
+
+class EntryCreate(RequestModel):
+    """How a browser enters: Prolific's URL parameters, a one-time link code, or nothing (anonymous studies)."""
+
+    prolific_pid: ExternalId | None = Field(None, description="PROLIFIC_PID of the study link.")
+    study_id: ExternalId | None = Field(None, description="STUDY_ID of the study link.")
+    session_id: ExternalId | None = Field(None, description="SESSION_ID of the study link.")
+    link_code: Code | None = Field(None, description="Code of a one-time link.")
+
+
+class ConsentPagePublic(BaseModel):
+    kind: Literal["consent"] = "consent"
+    id: str
+    title: str
+    text: str
+    agree_label: str
+    decline_label: str
+
+
+class InstructionsPagePublic(BaseModel):
+    kind: Literal["instructions"] = "instructions"
+    id: str
+    title: str
+    text: str
+
+
+class SurveyPagePublic(BaseModel):
+    kind: Literal["survey"] = "survey"
+    id: str
+    title: str
+    intro: str
+    block_label: str | None = Field(description="The block rated ('Car B'); empty for the pre and final surveys.")
+    items: list[SurveyItem]
+
+
+class EpisodePagePublic(BaseModel):
+    kind: Literal["episode"] = "episode"
+    id: str
+    title: str
+    text: str
+    block_label: str | None = Field(description="The block's label; empty for the practice drive.")
+    is_practice: bool
+    episode_id: str = Field(description="Opaque id of the episode (for its WebSocket).")
+    episode_number: int = Field(description="1-based position within the block.")
+    episodes_in_block: int
+    duration_s: float = Field(description="Length of the drive [s].")
+    countdown_s: float = Field(description="Countdown before the drive [s].")
+
+
+class CompletePagePublic(BaseModel):
+    kind: Literal["complete"] = "complete"
+    id: str
+    title: str
+    message: str
+
+
+PagePublic = Annotated[
+    ConsentPagePublic | InstructionsPagePublic | SurveyPagePublic | EpisodePagePublic | CompletePagePublic,
+    Field(discriminator="kind"),
+]
+
+
+class CompletionPublic(BaseModel):
+    message: str
+    code: str | None
+    redirect_url: str | None
+
+
+class ParticipantStatePublic(BaseModel):
+    participant_id: str = Field(description="Pseudonymous id (also in the exports).")
+    study: StudyPublic
+    status: Literal["active", "completed", "declined"]
+    page_index: int = Field(description="Position of the current page in ``pages``.")
+    current_page_id: str
+    pages: list[PagePublic]
+    completion: CompletionPublic | None = Field(description="Present once the last page is reached.")
+    declined_message: str | None = Field(description="Present when consent was declined.")
+
+
+class EntryPublic(BaseModel):
+    token: str = Field(description="Bearer token for every participant request; keep it secret.")
+    resumed: bool = Field(description="True when an existing participant came back.")
+    state: ParticipantStatePublic
+
+
+class ConsentCreate(RequestModel):
+    agree: StrictBool
+    page_time_ms: PageTime | None = None
+
+
+class SurveyCreate(RequestModel):
+    answers: dict[ItemKey, AnswerValue] = Field(max_length=100, description="Answer per item id.")
+    page_time_ms: PageTime | None = None
+
+    @field_validator("answers")
+    @classmethod
+    def _finite(cls, answers: dict[str, int | float | str]) -> dict[str, int | float | str]:
+        for key, value in answers.items():
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"answer to {key!r} is not a finite number")
+        return answers
+
+
+class PageAckCreate(RequestModel):
+    page_time_ms: PageTime | None = None
+
+
+class EpisodePublic(BaseModel):
+    episode_id: str
+    page_id: str
+    block_label: str | None
+    is_practice: bool
+    duration_s: float
+    countdown_s: float
+    status: Literal["pending", "running", "completed", "abandoned"]
+
+
+ClientEventKind = Literal[
+    "page_view", "focus", "blur", "hidden", "visible", "reconnect", "resize", "fullscreen_enter", "fullscreen_exit"
+]
+DetailValue = StrictBool | StrictInt | StrictFloat | Annotated[StrictStr, Field(max_length=200)] | None
+
+
+class ClientEventCreate(RequestModel):
+    event_id: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$", description="Client's unique id of the event.")]
+    kind: ClientEventKind
+    page_id: PageId | None = None
+    episode_id: OpaqueId | None = None
+    client_time_ms: Annotated[float, Field(ge=0, le=1e14, description="Client clock, Unix epoch [ms].")] | None = None
+    detail: dict[Annotated[str, Field(max_length=40)], DetailValue] | None = Field(None, max_length=20)
+
+
+class ClientEventsCreate(RequestModel):
+    events: list[ClientEventCreate] = Field(min_length=1, max_length=100)
+
+
+class ClientEventsPublic(BaseModel):
+    stored: int
+    duplicates: int = Field(description="Events already stored under the same event_id (not stored again).")
+
+
+class HealthPublic(BaseModel):
+    status: Literal["ok"]
+    database: str
+    revision: str | None
+
+
+# ---- researcher side --------------------------------------------------------------------------------------
+
+
+class StudyAdminPublic(BaseModel):
+    slug: str
+    title: str
+    protocol_sha256: str
+    is_open: bool
+    created_at: datetime
+    participants: dict[str, int] = Field(description="Participants by status (dropped: inactive too long).")
+
+
+class ConditionAdminPublic(BaseModel):
+    id: str
+    method: str
+    parameters: dict[str, float]
+    beta: float
+    repeat_rule: str
+
+
+class OrderProgressPublic(BaseModel):
+    order_index: int
+    conditions: list[str]
+    completed: int
+    active: int
+    dropped: int
+    declined: int
+
+
+class ConditionProgressPublic(BaseModel):
+    condition_id: str
+    blocks_rated: int = Field(description="Participants who submitted this condition's block survey.")
+    episodes: dict[str, int] = Field(description="Episodes of this condition by status.")
+
+
+class StudyDetailPublic(StudyAdminPublic):
+    protocol_text: str
+    counterbalancing: str
+    conditions: list[ConditionAdminPublic]
+    orders: list[OrderProgressPublic]
+    condition_progress: list[ConditionProgressPublic]
+    live_participants: int = Field(description="Active participants seen in the last two minutes.")
+    running_episodes: int
+
+
+class StudyUpdate(RequestModel):
+    is_open: StrictBool
+
+
+class ParticipantAdminPublic(BaseModel):
+    participant_id: str
+    entry_kind: str
+    external_id: str
+    status: str
+    order_index: int
+    condition_order: list[str]
+    page_index: int
+    pages_total: int
+    current_page_id: str
+    entry_count: int
+    attention_check_passed: bool | None
+    entered_at: datetime
+    last_seen_at: datetime
+    completed_at: datetime | None
+
+
+class LinkCreate(RequestModel):
+    count: int = Field(1, ge=1, le=500)
+    note: Annotated[str, Field(max_length=200)] | None = None
+
+
+class LinkPublic(BaseModel):
+    code: str = Field(description="Shown only now: the server keeps only its hash.")
+    url: str
+
+
+class LinksPublic(BaseModel):
+    links: list[LinkPublic]
+
+
+class LikertSummaryPublic(BaseModel):
+    condition_id: str
+    item_id: str
+    n: int
+    mean: float
+    se: float | None = Field(description="Standard error of the mean (empty for n < 2).")
+
+
+class StudySummaryPublic(BaseModel):
+    slug: str
+    protocol_sha256: str
+    participants: dict[str, int]
+    completion_rate: float | None = Field(description="Completed / (completed + dropped); empty before any.")
+    median_duration_min: float | None = Field(description="Median time from entry to completion [min].")
+    attention_check: dict[str, int]
+    episodes: dict[str, int]
+    queries_per_condition: dict[str, int]
+    likert: list[LikertSummaryPublic]
+
+
+class ColumnDocPublic(BaseModel):
+    name: str
+    type: str
+    description: str
+
+
+class TableDocPublic(BaseModel):
+    name: str
+    description: str
+    columns: list[ColumnDocPublic]
+
+
+class DataDictionaryPublic(BaseModel):
+    tables: list[TableDocPublic]

@@ -1,0 +1,1 @@
+"""What the routes do, one module per concern; routes stay thin and every write commits here."""

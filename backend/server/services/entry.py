@@ -1,0 +1,207 @@
+"""Entering a study: identify the person, resume them or create them with a counterbalanced order."""
+
+from __future__ import annotations
+
+import secrets
+from dataclasses import dataclass
+from datetime import datetime
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.server.assignment import assign_order, condition_orders
+from backend.server.db.models import (
+    ConditionAssignment,
+    EntryKind,
+    EntryLink,
+    Episode,
+    EpisodeStatus,
+    Participant,
+    ParticipantStatus,
+    Study,
+)
+from backend.server.errors import ConflictError, InvalidInputError, NotFoundError
+from backend.server.plan import PageKind, build_plan
+from backend.server.protocol import Condition, Protocol
+from backend.server.schemas import EntryCreate
+from backend.server.services.context import ParticipantContext, load_context
+from backend.server.services.studies import ProtocolCache, get_study
+from backend.server.tokens import digest, new_public_id, new_token
+
+
+@dataclass(frozen=True)
+class Identity:
+    kind: EntryKind
+    external_id: str
+    link: EntryLink | None = None
+
+
+def _identify(session: Session, study: Study, protocol: Protocol, request: EntryCreate) -> Identity:
+    entry = protocol.entry
+    if request.prolific_pid is not None and request.link_code is not None:
+        raise InvalidInputError("give either PROLIFIC_PID or a link code, not both", code="ambiguous_entry")
+    if request.prolific_pid is None and (request.study_id is not None or request.session_id is not None):
+        raise InvalidInputError("STUDY_ID and SESSION_ID come with a PROLIFIC_PID", code="missing_prolific_pid")
+    if request.prolific_pid is not None:
+        if not entry.prolific:
+            raise InvalidInputError("this study is not entered through Prolific links", code="entry_not_allowed")
+        if entry.prolific_study_id is not None and request.study_id != entry.prolific_study_id:
+            raise InvalidInputError("STUDY_ID does not match this study", code="wrong_prolific_study")
+        return Identity(EntryKind.PROLIFIC, request.prolific_pid)
+    if request.link_code is not None:
+        if not entry.links:
+            raise InvalidInputError("this study is not entered through invitation links", code="entry_not_allowed")
+        link = session.scalars(
+            select(EntryLink).where(EntryLink.study_id == study.id, EntryLink.code_sha256 == digest(request.link_code))
+        ).one_or_none()
+        if link is None:
+            raise NotFoundError("this invitation link is not valid for this study", code="unknown_link")
+        return Identity(EntryKind.LINK, f"link-{link.id}", link)
+    if not entry.anonymous:
+        raise InvalidInputError(
+            "this study is entered through a Prolific link or an invitation link", code="entry_id_required"
+        )
+    return Identity(EntryKind.ANONYMOUS, f"anon-{secrets.token_hex(12)}")
+
+
+def _resume(participant: Participant, request: EntryCreate, token: str, now: datetime) -> None:
+    if participant.status == ParticipantStatus.COMPLETED:
+        raise ConflictError(
+            "this id has already completed the study; it cannot be taken again", code="already_completed"
+        )
+    if participant.status == ParticipantStatus.DECLINED:
+        raise ConflictError("consent was declined with this id; the study cannot be taken", code="consent_declined")
+    participant.token_sha256 = digest(token)  # the new token replaces the old one: one browser at a time
+    participant.status = ParticipantStatus.ACTIVE
+    participant.entry_count += 1
+    participant.last_seen_at = now
+    if request.session_id is not None:
+        participant.prolific_session_id = request.session_id
+
+
+def _episode(participant: Participant, page_id: str, condition: Condition, **fields: object) -> Episode:
+    return Episode(
+        public_id=new_public_id(),
+        participant_id=participant.id,
+        page_id=page_id,
+        condition_id=condition.id,
+        method=condition.method,
+        parameters=condition.parameters,
+        beta=condition.beta,
+        repeat_rule=condition.repeat_rule.value,
+        status=EpisodeStatus.PENDING,
+        attempts=0,
+        **fields,
+    )
+
+
+def _create(
+    session: Session,
+    study: Study,
+    protocol: Protocol,
+    identity: Identity,
+    request: EntryCreate,
+    token: str,
+    now: datetime,
+) -> Participant:
+    orders = condition_orders(len(protocol.conditions), protocol.counterbalancing.scheme)
+    order_index = assign_order(session, study.id, len(orders), protocol.counterbalancing.release_inactive_after_s, now)
+    order = list(orders[order_index])
+    participant = Participant(
+        public_id=new_public_id(),
+        study_id=study.id,
+        entry_kind=identity.kind,
+        external_id=identity.external_id,
+        prolific_study_id=request.study_id,
+        prolific_session_id=request.session_id,
+        token_sha256=digest(token),
+        status=ParticipantStatus.ACTIVE,
+        order_index=order_index,
+        page_index=0,
+        entry_count=1,
+        entered_at=now,
+        last_seen_at=now,
+    )
+    session.add(participant)
+    session.flush()
+    for block_index, condition_index in enumerate(order):
+        condition = protocol.conditions[condition_index]
+        session.add(
+            ConditionAssignment(
+                participant_id=participant.id,
+                block_index=block_index,
+                block_label=protocol.label_for_block(block_index),
+                condition_id=condition.id,
+                method=condition.method,
+                parameters=condition.parameters,
+                beta=condition.beta,
+                repeat_rule=condition.repeat_rule.value,
+            )
+        )
+    for page in build_plan(protocol, order):
+        if page.kind is not PageKind.EPISODE:
+            continue
+        if page.is_practice and protocol.practice is not None:
+            practice = protocol.practice
+            session.add(
+                _episode(
+                    participant,
+                    page.id,
+                    practice.condition,
+                    is_practice=True,
+                    block_index=None,
+                    episode_index=0,
+                    seed=practice.seed,
+                    duration_s=practice.duration_s,
+                )
+            )
+        elif page.condition_index is not None and page.episode_index is not None:
+            session.add(
+                _episode(
+                    participant,
+                    page.id,
+                    protocol.conditions[page.condition_index],
+                    is_practice=False,
+                    block_index=page.block_index,
+                    episode_index=page.episode_index,
+                    seed=protocol.seeds_for(page.condition_index)[page.episode_index],
+                    duration_s=protocol.episodes.duration_s,
+                )
+            )
+    if identity.link is not None:
+        identity.link.participant_id = participant.id
+        identity.link.used_at = now
+    return participant
+
+
+def enter_study(
+    session: Session, cache: ProtocolCache, slug: str, request: EntryCreate, now: datetime
+) -> tuple[ParticipantContext, str, bool]:
+    """Resume or create the participant; return their context, their new token and whether they resumed.
+
+    The study row is locked first (PostgreSQL; on SQLite the write transaction already is), so concurrent
+    entries see each other: one record per external id, and balanced orders.
+    """
+    study = get_study(session, slug, lock=True)
+    protocol = cache.protocol_of(study)
+    identity = _identify(session, study, protocol, request)
+    participant = session.scalars(
+        select(Participant)
+        .where(
+            Participant.study_id == study.id,
+            Participant.entry_kind == identity.kind,
+            Participant.external_id == identity.external_id,
+        )
+        .with_for_update()
+    ).one_or_none()
+    token = new_token()
+    if participant is not None:
+        _resume(participant, request, token, now)
+        resumed = True
+    else:
+        if not study.is_open:
+            raise ConflictError("this study is closed to new participants", code="study_closed")
+        participant = _create(session, study, protocol, identity, request, token, now)
+        resumed = False
+    session.commit()
+    return load_context(session, participant, cache), token, resumed
