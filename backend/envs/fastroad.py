@@ -26,6 +26,8 @@ Anything the shortcuts do not cover (road objects, connected-lane neighbour sear
 from __future__ import annotations
 
 from bisect import bisect_left
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -137,10 +139,16 @@ class FastRoad(Road):
         if not self._shortcuts_apply():
             super().act()
             return
-        self._tables = {}
-        try:
+        with self.frozen_positions():
             for vehicle in self.vehicles:
                 vehicle.act()
+
+    @contextmanager
+    def frozen_positions(self) -> Iterator[None]:
+        """Answer neighbour queries from sorted lane tables; the caller promises that no position moves."""
+        self._tables = {}
+        try:
+            yield
         finally:
             self._tables = None
 
