@@ -78,5 +78,20 @@ def protocol_schema(
     print_protocol_schema(out)
 
 
+@app.command("serve")
+def serve(
+    protocol: Annotated[
+        Path | None, typer.Option(help="Study protocol YAML (default: study_protocols/demo.yaml).")
+    ] = None,
+    db: Annotated[str | None, typer.Option(help="Database URL (default: SQLite under var/).")] = None,
+    host: Annotated[str | None, typer.Option(help="Interface to listen on (default 127.0.0.1).")] = None,
+    port: Annotated[int | None, typer.Option(help="TCP port (default 8000).")] = None,
+) -> None:
+    """Run the study server: migrate the database, register the protocol's study, print the links, serve."""
+    from backend.server.commands import serve as run_server
+
+    run_server(protocol, db, host, port)
+
+
 if __name__ == "__main__":
     app()

@@ -35,3 +35,50 @@ def print_protocol_schema(out: Path | None) -> None:
         typer.echo(text, nl=False)
     else:
         out.write_text(text, encoding="utf-8")
+
+
+def _fail(message: str) -> typer.Exit:
+    typer.echo(f"interject serve: {message}", err=True)
+    return typer.Exit(2)
+
+
+def serve(protocol: Path | None, db: str | None, host: str | None, port: int | None) -> None:
+    """Check everything, migrate, register the study, print the links, then serve until interrupted."""
+    import uvicorn
+    from pydantic import ValidationError
+
+    from backend.server.app import create_app
+    from backend.server.services.studies import StudyChangedError
+    from backend.server.settings import Settings
+
+    overrides = {"protocol_path": protocol, "database_url": db, "host": host, "port": port}
+    try:
+        settings = Settings(**{key: value for key, value in overrides.items() if value is not None})
+        token, created = settings.ensure_admin_token()
+        loaded = load_protocol(settings.protocol_path)
+        app = create_app(settings, loaded)
+    except ValidationError as exc:
+        raise _fail("; ".join(error["msg"].removeprefix("Value error, ") for error in exc.errors())) from exc
+    except ProtocolError as exc:
+        raise _fail("the protocol has problems:\n" + str(exc)) from exc
+    except (StudyChangedError, ValueError, OSError) as exc:
+        raise _fail(str(exc)) from exc
+    base = settings.base_url
+    slug = loaded.protocol.slug
+    entry = loaded.protocol.entry
+    typer.echo(f"Interject: study {slug!r} (protocol sha256 {loaded.sha256[:12]}) on {settings.resolved_database_url}")
+    if entry.anonymous:
+        typer.echo(f"  participant link: {base}/s/{slug}")
+    if entry.prolific:
+        typer.echo(
+            f"  Prolific study link: {base}/s/{slug}?PROLIFIC_PID={{{{%PROLIFIC_PID%}}}}"
+            "&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
+        )
+    if entry.links:
+        typer.echo(f"  one-time links: POST {base}/api/v1/admin/studies/{slug}/links")
+    typer.echo(f"  researcher link: {base}/admin   (API: {base}/docs)")
+    if created:
+        typer.echo(f"  admin token (generated now, kept in {settings.admin_token_file}): {token}")
+    elif settings.admin_token is None:
+        typer.echo(f"  admin token: in {settings.admin_token_file}")
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info", ws_max_size=settings.max_body_bytes)
