@@ -83,6 +83,7 @@ EXPORT_TABLES: dict[str, ExportTable] = {
             _table(Study),
             "The study and the exact protocol text.",
             lambda query, study_id: query.where(_table(Study).c.id == study_id),
+            frozenset({"slug", "protocol_sha256"}),  # the stamp columns carry them
         ),
         ExportTable(
             "participants",

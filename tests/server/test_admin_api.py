@@ -1,0 +1,166 @@
+"""The researcher API: admin token on every route, progress and balance, links, summary, exports."""
+
+from __future__ import annotations
+
+import io
+import json
+import random
+import statistics
+import zipfile
+from pathlib import Path
+
+import pyarrow.csv as pa_csv
+import pyarrow.parquet as pq
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+
+from backend.server.app import create_app
+from backend.server.export import EXPORT_TABLES
+from backend.server.protocol import LoadedProtocol, parse_protocol
+from backend.server.services.studies import StudyChangedError
+from tests.server.conftest import SMALL_STUDY, admin_headers, bearer, make_settings
+from tests.server.walk import Walk, episode_finisher, walk_participant
+
+ADMIN = "/api/v1/admin"
+
+
+def _walk(client: TestClient, app: FastAPI, protocol: LoadedProtocol, pid: str, seed: int) -> Walk:
+    finish = episode_finisher(app.state.interject.db)
+    entry = {"prolific_pid": pid, "study_id": "STUDY1"}
+    return walk_participant(client, "small", entry, finish, protocol.protocol, random.Random(seed))
+
+
+@pytest.fixture
+def walked(client: TestClient, small_app: FastAPI, small_protocol: LoadedProtocol) -> list[Walk]:
+    walks = [_walk(client, small_app, small_protocol, f"w{i}", i) for i in range(3)]
+    client.post("/api/v1/studies/small/entries", json={"prolific_pid": "halfway", "study_id": "STUDY1"})
+    return walks
+
+
+def test_every_admin_route_needs_the_admin_token(client: TestClient, small_app: FastAPI):
+    participant = client.post("/api/v1/studies/small/entries", json={"prolific_pid": "p", "study_id": "STUDY1"})
+    admin_routes = [
+        (method, path.replace("{slug}", "small").replace("{table}", "participants"))
+        for path, operations in small_app.openapi()["paths"].items()
+        if path.startswith(ADMIN)
+        for method in operations
+    ]
+    assert len(admin_routes) == 9
+    for headers in ({}, bearer("wrong-" + "x" * 40), bearer(participant.json()["token"])):
+        for method, path in admin_routes:
+            response = client.request(method, path, headers=headers, json={"count": 1, "is_open": False})
+            assert response.status_code == 401, (method, path)
+            assert response.json()["error"] in {"missing_token", "unknown_token"}
+    assert client.get(f"{ADMIN}/studies/small", headers=admin_headers()).json()["is_open"] is True
+
+
+def test_progress_balance_and_participants(client: TestClient, walked: list[Walk]):
+    detail = client.get(f"{ADMIN}/studies/small", headers=admin_headers()).json()
+    assert detail["participants"] == {"active": 1, "completed": 3, "declined": 0, "dropped": 0}
+    assert [(o["completed"], o["active"]) for o in detail["orders"]] == [(1, 0), (1, 0), (1, 0), (0, 1), (0, 0), (0, 0)]
+    assert {c["condition_id"]: c["blocks_rated"] for c in detail["condition_progress"]} == {
+        "ours": 3,
+        "uncertainty": 3,
+        "random": 3,
+    }
+    assert all(c["episodes"]["completed"] == 6 and c["episodes"]["pending"] <= 2 for c in detail["condition_progress"])
+    assert [c["method"] for c in detail["conditions"]] == ["evoi", "uncertainty", "random"]
+    assert detail["live_participants"] == 1  # the completed ones are no longer live
+    participants = client.get(f"{ADMIN}/studies/small/participants", headers=admin_headers()).json()
+    assert [p["status"] for p in participants] == ["completed"] * 3 + ["active"]
+    assert participants[-1]["current_page_id"] == "consent"
+    assert all(p["pages_total"] == 15 for p in participants)  # 4 + 3 x (2 + 1) + 2
+    assert participants[0]["condition_order"] == ["ours", "uncertainty", "random"]
+    assert [p["participant_id"] for p in participants[:3]] == [w.participant_id for w in walked]
+
+
+def test_summary_matches_the_answers_sent(client: TestClient, walked: list[Walk]):
+    summary = client.get(f"{ADMIN}/studies/small/summary", headers=admin_headers()).json()
+    assert summary["participants"]["completed"] == 3
+    assert summary["completion_rate"] == 1.0
+    assert summary["attention_check"] == {"passed": 3, "failed": 0}
+    assert summary["episodes"]["completed"] == 18
+    participants = client.get(f"{ADMIN}/studies/small/participants", headers=admin_headers()).json()
+    sent: dict[tuple[str, str], list[int]] = {}
+    for walk, participant in zip(walked, participants, strict=False):
+        for block, condition in enumerate(participant["condition_order"]):
+            for item, value in walk.answers[f"block-{block + 1}-survey"].items():
+                if item != "attention_check":
+                    sent.setdefault((condition, item), []).append(value)
+    for row in summary["likert"]:
+        values = sent[(row["condition_id"], row["item_id"])]
+        assert row["n"] == len(values) == 3
+        assert row["mean"] == pytest.approx(statistics.fmean(values))
+        assert row["se"] == pytest.approx(statistics.stdev(values) / 3**0.5)
+    assert len(summary["likert"]) == 6
+
+
+def test_exports_are_stamped_documented_and_free_of_secrets(client: TestClient, walked: list[Walk]):
+    sha = client.get(f"{ADMIN}/studies/small", headers=admin_headers()).json()["protocol_sha256"]
+    dictionary = {
+        t["name"]: t for t in client.get(f"{ADMIN}/data-dictionary", headers=admin_headers()).json()["tables"]
+    }
+    assert set(dictionary) == set(EXPORT_TABLES)
+    for name in EXPORT_TABLES:
+        documented = [c["name"] for c in dictionary[name]["columns"]]
+        assert all(c["description"] for c in dictionary[name]["columns"]), name
+        csv = client.get(f"{ADMIN}/studies/small/export/{name}", headers=admin_headers())
+        parquet = client.get(f"{ADMIN}/studies/small/export/{name}?format=parquet", headers=admin_headers())
+        assert csv.status_code == parquet.status_code == 200
+        assert csv.headers["content-type"].startswith("text/csv")
+        from_csv = pa_csv.read_csv(io.BytesIO(csv.content))
+        from_parquet = pq.read_table(io.BytesIO(parquet.content))
+        assert from_csv.column_names == from_parquet.column_names == documented
+        assert not {"token_sha256", "code_sha256"} & set(documented)
+        assert from_csv.num_rows == from_parquet.num_rows
+        assert set(from_parquet.column("protocol_sha256").to_pylist()) <= {sha}
+        assert set(from_parquet.column("study_slug").to_pylist()) <= {"small"}
+    answers = pq.read_table(
+        io.BytesIO(
+            client.get(f"{ADMIN}/studies/small/export/survey_answers?format=parquet", headers=admin_headers()).content
+        )
+    )
+    assert answers.num_rows == sum(len(a) for w in walked for a in w.answers.values())
+    field = answers.schema.field("page_time_ms")
+    assert b"[ms]" in field.metadata[b"description"]
+
+
+def test_export_bundle_holds_everything(client: TestClient, walked: list[Walk]):
+    response = client.get(f"{ADMIN}/studies/small/export.zip", headers=admin_headers())
+    assert response.status_code == 200
+    archive = zipfile.ZipFile(io.BytesIO(response.content))
+    names = set(archive.namelist())
+    for table in EXPORT_TABLES:
+        assert {f"csv/{table}.csv", f"parquet/{table}.parquet"} <= names
+    assert archive.read("protocol.yaml").decode() == SMALL_STUDY
+    assert json.loads(archive.read("manifest.json"))["study"] == "small"
+
+
+def test_unknown_table_or_format_is_a_clear_422(client: TestClient):
+    for path in (f"{ADMIN}/studies/small/export/secrets", f"{ADMIN}/studies/small/export/queries?format=xlsx"):
+        response = client.get(path, headers=admin_headers())
+        assert response.status_code == 422
+        assert response.json()["error"] == "invalid_input"
+    assert client.get(f"{ADMIN}/studies/none/summary", headers=admin_headers()).status_code == 404
+
+
+def test_closing_a_study_stops_new_entries_but_not_those_inside(client: TestClient):
+    inside = client.post("/api/v1/studies/small/entries", json={"prolific_pid": "in", "study_id": "STUDY1"}).json()
+    closed = client.patch(f"{ADMIN}/studies/small", json={"is_open": False}, headers=admin_headers())
+    assert closed.status_code == 200 and closed.json()["is_open"] is False
+    refused = client.post("/api/v1/studies/small/entries", json={"prolific_pid": "new", "study_id": "STUDY1"})
+    assert refused.status_code == 409 and refused.json()["error"] == "study_closed"
+    back = client.post("/api/v1/studies/small/entries", json={"prolific_pid": "in", "study_id": "STUDY1"})
+    assert back.status_code == 200 and back.json()["state"]["participant_id"] == inside["state"]["participant_id"]
+
+
+def test_a_protocol_cannot_change_under_its_participants(tmp_path: Path, small_protocol: LoadedProtocol):
+    first = create_app(make_settings(tmp_path), small_protocol)
+    TestClient(first).post("/api/v1/studies/small/entries", json={"prolific_pid": "a", "study_id": "STUDY1"})
+    first.state.interject.db.dispose()
+    changed = parse_protocol(SMALL_STUDY.replace("c: 0.05", "c: 0.5"))
+    with pytest.raises(StudyChangedError, match="new slug"):
+        create_app(make_settings(tmp_path), changed)
+    same = create_app(make_settings(tmp_path), small_protocol)  # a restart with the same text is fine
+    same.state.interject.db.dispose()
