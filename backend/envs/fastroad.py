@@ -28,6 +28,7 @@ from __future__ import annotations
 from bisect import bisect_left
 from collections.abc import Iterator
 from contextlib import contextmanager
+from math import isfinite
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -40,13 +41,24 @@ if TYPE_CHECKING:
 #: relative and absolute slack of the collision broad phase: covers the rounding of ``np.linalg.norm``
 BROAD_PHASE_SLACK = (1e-6, 1e-6)
 
+_FLOAT64 = np.dtype(np.float64)
+
 
 class CachedStraightLane(StraightLane):
-    """A ``StraightLane`` whose ``local_coordinates`` are memoised per exact position (see module docstring)."""
+    """A ``StraightLane`` whose ``local_coordinates`` are memoised per exact position (see module docstring).
+
+    On a lane along the x axis (``direction == (1.0, 0.0)``, as every lane of the highway is) the stock
+    ``np.dot(position - start, direction)`` is ``dx * 1.0 + dy * 0.0``: the product by one is exact and adding
+    a signed zero to a non-zero finite ``dx`` returns ``dx``, whatever order or fused multiply-add the dot
+    product uses; likewise the lateral coordinate is ``dy``. Those are returned straight away; a zero or
+    non-finite difference, or any other lane, goes through the stock computation.
+    """
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.coordinates_cache: dict[bytes, tuple[float, float]] = {}
+        self._along_x = bool(self.direction[0] == 1.0 and self.direction[1] == 0.0)
+        self._start_xy = (float(self.start[0]), float(self.start[1]))
 
     @classmethod
     def from_lane(cls, lane: StraightLane) -> CachedStraightLane:
@@ -62,23 +74,93 @@ class CachedStraightLane(StraightLane):
         )
 
     def local_coordinates(self, position: np.ndarray) -> tuple[float, float]:
-        if type(position) is not np.ndarray or position.dtype != np.float64 or position.shape != (2,):
+        if type(position) is not np.ndarray or position.dtype is not _FLOAT64 or position.shape != (2,):
             return super().local_coordinates(position)
         key = position.tobytes()
         coordinates = self.coordinates_cache.get(key)
         if coordinates is None:
-            coordinates = self.coordinates_cache[key] = super().local_coordinates(position)
+            coordinates = self.coordinates_cache[key] = self._coordinates(position)
         return coordinates
 
+    def _coordinates(self, position: np.ndarray) -> tuple[float, float]:
+        if self._along_x:
+            x, y = position.tolist()
+            dx, dy = x - self._start_xy[0], y - self._start_xy[1]
+            if dx != 0.0 and dy != 0.0 and isfinite(dx) and isfinite(dy):
+                return dx, dy
+        return super().local_coordinates(position)
 
-def cached_network(network: RoadNetwork) -> RoadNetwork:
-    """``network`` with every exact ``StraightLane`` replaced by its :class:`CachedStraightLane` twin."""
-    for lanes_by_end in network.graph.values():
-        for lanes in lanes_by_end.values():
-            for k, lane in enumerate(lanes):
-                if type(lane) is StraightLane:
-                    lanes[k] = CachedStraightLane.from_lane(lane)
-    return network
+    def on_lane(
+        self, position: np.ndarray, longitudinal: float | None = None, lateral: float | None = None, margin: float = 0
+    ) -> bool:
+        """Stock ``on_lane`` (same comparisons on the same values), without numpy on scalars."""
+        if longitudinal is None or lateral is None:
+            longitudinal, lateral = self.local_coordinates(position)
+        return (
+            abs(lateral) <= self.width / 2 + margin
+            and -self.VEHICLE_LENGTH <= longitudinal < self.length + self.VEHICLE_LENGTH
+        )
+
+
+class FastRoadNetwork(RoadNetwork):
+    """A ``RoadNetwork`` of memoising straight lanes whose closest-lane search skips repeated work.
+
+    ``get_closest_lane_index`` runs for every vehicle after every sub-step. The stock version evaluates
+    ``distance_with_heading`` lane by lane and takes ``np.argmin`` of the list; here the heading term is computed
+    once per distinct lane heading (a straight lane's heading does not depend on the position along it) and
+    the first minimum is found without building an array. Each lane's distance is the stock expression,
+    operand for operand, so the chosen lane is the stock one.
+    """
+
+    @classmethod
+    def from_network(cls, network: RoadNetwork) -> FastRoadNetwork:
+        """The same graph, with every exact ``StraightLane`` replaced by its :class:`CachedStraightLane` twin."""
+        fast = cls()
+        for start, lanes_by_end in network.graph.items():
+            for end, lanes in lanes_by_end.items():
+                for lane in lanes:
+                    twin = CachedStraightLane.from_lane(lane) if type(lane) is StraightLane else lane
+                    fast.add_lane(start, end, twin)
+        return fast
+
+    def add_lane(self, _from: str, _to: str, lane: AbstractLane) -> None:
+        super().add_lane(_from, _to, lane)
+        self._entries = None
+
+    def _lane_entries(self) -> list[tuple[AbstractLane, LaneIndex]] | None:
+        """(lane, index) in the stock iteration order, or None when a lane is not a memoising straight lane.
+
+        Rebuilt whenever the lane count changes (``add_lane`` or a direct edit of ``graph``)."""
+        count = sum(len(lanes) for lanes_by_end in self.graph.values() for lanes in lanes_by_end.values())
+        entries = getattr(self, "_entries", None)
+        if entries is None or len(entries) != count:
+            entries = [
+                (lane, (start, end, k))
+                for start, lanes_by_end in self.graph.items()
+                for end, lanes in lanes_by_end.items()
+                for k, lane in enumerate(lanes)
+            ]
+            self._entries = entries
+            self._all_cached = all(type(lane) is CachedStraightLane for lane, _ in entries)
+        return entries if self._all_cached else None
+
+    def get_closest_lane_index(self, position: np.ndarray, heading: float | None = None) -> LaneIndex:
+        entries = self._lane_entries()
+        if heading is None or entries is None:
+            return super().get_closest_lane_index(position, heading)
+        angles: dict[float, float] = {}
+        best_index, best_distance = None, None
+        for lane, index in entries:
+            s, r = lane.local_coordinates(position)
+            angle = angles.get(lane.heading)
+            if angle is None:
+                angle = angles[lane.heading] = np.abs(lane.local_angle(heading, s))
+            distance = abs(r) + max(s - lane.length, 0) + max(0 - s, 0) + 1.0 * angle
+            if distance != distance:  # NaN: let the stock argmin decide
+                return super().get_closest_lane_index(position, heading)
+            if best_distance is None or distance < best_distance:
+                best_index, best_distance = index, distance
+        return best_index
 
 
 class _LaneTable:
@@ -129,7 +211,8 @@ class FastRoad(Road):
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._tables: dict[int, _LaneTable] | None = None
-        self.network = cached_network(self.network) if self.network is not None else None
+        if self.network is not None:
+            self.network = FastRoadNetwork.from_network(self.network)
 
     def _shortcuts_apply(self) -> bool:
         return not self.objects and not self.neighbour_vehicles_connected_lanes

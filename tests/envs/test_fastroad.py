@@ -123,3 +123,34 @@ def test_cached_lane_answers_like_the_stock_lane() -> None:
         assert cached.local_coordinates(position) == stock.local_coordinates(position)  # from the memo
     assert cached.local_coordinates([3.0, 4.0]) == stock.local_coordinates(np.array([3.0, 4.0]))
     assert len(cached.coordinates_cache) == 200
+
+
+def test_cached_lane_matches_stock_on_zero_differences_and_tilted_lanes() -> None:
+    network = RoadNetwork.straight_road_network(2, speed_limit=30)
+    tilted = RoadNetwork.straight_road_network(2, angle=0.3, speed_limit=30).get_lane(("0", "1", 1))
+    for stock in (network.get_lane(("0", "1", 1)), tilted):
+        cached = CachedStraightLane.from_lane(stock)
+        for position in ([0.0, 4.0], [0.0, 7.5], [12.5, 4.0], [-0.0, 4.0], [1e300, -3.0], [-1e-300, 4.0]):
+            position = np.array(position)
+            expected = stock.local_coordinates(position)
+            got = cached.local_coordinates(position)
+            assert np.array_equal(got, expected, equal_nan=True)
+            assert [np.signbit(v) for v in got] == [np.signbit(v) for v in expected]
+            for margin in (0, 1):
+                assert cached.on_lane(position, *got, margin=margin) == stock.on_lane(
+                    position, *expected, margin=margin
+                )
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    x=st.floats(-20, 600),
+    y=st.one_of(st.floats(-6, 18), st.sampled_from([2.0, 6.0, 10.0, 0.0, -2.0])),
+    heading=st.one_of(st.floats(-4, 4), st.just(0.0)),
+)
+def test_closest_lane_search_equals_stock(x: float, y: float, heading: float) -> None:
+    stock = RoadNetwork.straight_road_network(4, speed_limit=30)
+    fast = FastRoad(network=RoadNetwork.straight_road_network(4, speed_limit=30)).network
+    position = np.array([x, y])
+    assert fast.get_closest_lane_index(position, heading) == stock.get_closest_lane_index(position, heading)
+    assert fast.get_closest_lane_index(position) == stock.get_closest_lane_index(position)

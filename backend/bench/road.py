@@ -1,0 +1,114 @@
+"""Cost of one policy step of the driving world: the exact fast road against stock highway-env.
+
+Both sides run the same episodes (same seeds, same actions, stepped alternately) at the paper's configuration,
+in this process, and are timed in process CPU seconds (the machine may be shared; CPU time is what decides how
+many participants a server holds). Cases: the bare step, the step with all 15 sub-step frames rendered off
+screen, the same plus PNG encoding, and a query (both options previewed for one policy step, rendered, then
+the step). Two more rows record the codec choice of :mod:`backend.envs.frames` (PNG against JPEG at quality
+80, per frame).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from backend.bench.report import BenchCase, BenchResult
+from backend.envs.frames import FrameEncoder
+from backend.envs.highway import IDLE, LANE_LEFT, SLOWER, InterjectHighwayEnv
+
+SEEDS = (0, 1, 2)
+STEPS_PER_SEED = 8
+PREVIEWS_PER_SEED = 3
+
+
+def _actions(seed: int, n: int) -> list[int]:
+    """Mostly IDLE, as a driving policy is, with some lane and speed changes."""
+    rng = np.random.default_rng(seed)
+    return [int(a) for a in rng.choice(5, size=n, p=[0.15, 0.4, 0.15, 0.15, 0.15])]
+
+
+def _paired_costs(
+    make_env: Callable[[bool], InterjectHighwayEnv], work: Callable[[InterjectHighwayEnv, int], None]
+) -> tuple[float, float]:
+    """Mean CPU seconds of ``work(env, action)`` for the fast and the stock env, step by step in lockstep.
+
+    Alternating the two sides step by step makes a neighbour's load on a shared machine fall on both alike.
+    """
+    envs = {True: make_env(True), False: make_env(False)}
+    totals = {True: 0.0, False: 0.0}
+    count = 0
+    for seed in SEEDS:
+        for env in envs.values():
+            env.reset(seed=seed)
+        for action in _actions(seed, STEPS_PER_SEED):
+            for fast, env in envs.items():
+                start = time.process_time()
+                work(env, action)
+                totals[fast] += time.process_time() - start
+            count += 1
+            if envs[False].vehicle.crashed:  # the two sides are identical, so they end together
+                for env in envs.values():
+                    env.reset(seed=seed + 100)
+    return totals[True] / count, totals[False] / count
+
+
+def _step(env: InterjectHighwayEnv, action: int) -> None:
+    env.step(action)
+
+
+def _step_encode(encoder: FrameEncoder) -> Callable[[InterjectHighwayEnv, int], None]:
+    def work(env: InterjectHighwayEnv, action: int) -> None:
+        env.step(action)
+        encoder.encode_all(env.frames)
+
+    return work
+
+
+def _preview_pair(env: InterjectHighwayEnv, action: int) -> None:
+    """What a query costs the server: both options previewed, then the chosen one executed."""
+    env.preview(LANE_LEFT)
+    env.preview(SLOWER)
+    env.step(action)
+
+
+def _codec_cases() -> list[BenchCase]:
+    env = InterjectHighwayEnv(render_mode="rgb_array", capture_frames=True)
+    env.reset(seed=0)
+    frames: list[np.ndarray] = []
+    for action in (IDLE, LANE_LEFT, IDLE):
+        env.step(action)
+        frames += env.frames
+    results = {}
+    for encoder in (FrameEncoder("png", 3), FrameEncoder("jpeg", 80)):
+        start = time.process_time()
+        blobs = [encoder.encode(frame) for frame in frames for _ in range(3)]
+        seconds = (time.process_time() - start) / len(blobs)
+        results[encoder.codec] = (seconds * 1e3, float(np.mean([len(blob) for blob in blobs])) / 1e3)
+    return [
+        BenchCase("frame size: PNG (ours) vs JPEG q80", results["png"][1], results["jpeg"][1], "kB per frame"),
+        BenchCase("frame encode: PNG (ours) vs JPEG q80", results["png"][0], results["jpeg"][0], "ms per frame"),
+    ]
+
+
+def run() -> BenchResult:
+    """Per-policy-step CPU cost of fast vs stock road, bare, rendered, rendered and encoded, and previews."""
+    encoder = FrameEncoder()
+    cases = []
+    specs = [
+        ("policy step (15 sub-steps)", {}, _step),
+        ("policy step + 15 frames rendered", {"render_mode": "rgb_array", "capture_frames": True}, _step),
+        (
+            "policy step + 15 frames rendered + PNG-encoded",
+            {"render_mode": "rgb_array", "capture_frames": True},
+            _step_encode(encoder),
+        ),
+        ("query: 2 rendered 1 s previews + the step", {"render_mode": "rgb_array"}, _preview_pair),
+    ]
+    for name, kwargs, work in specs:
+        ours, baseline = _paired_costs(lambda fast, kwargs=kwargs: InterjectHighwayEnv(fast=fast, **kwargs), work)
+        cases.append(BenchCase(name, ours * 1e3, baseline * 1e3, "ms CPU per policy step"))
+    cases += _codec_cases()
+    return BenchResult("road", "stock highway-env 1.12 Road (same env, fast=False), same episodes", cases)
