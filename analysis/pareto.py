@@ -79,13 +79,23 @@ class DominanceViolation:
 
 
 def dominance_violations(
-    ours: Iterable[SweepPoint], baseline: Iterable[SweepPoint], tolerance_se: float = 1.0
+    ours: Iterable[SweepPoint],
+    baseline: Iterable[SweepPoint],
+    tolerance_se: float = 1.0,
+    within_our_range: bool = False,
 ) -> list[DominanceViolation]:
     """Baseline points where our frontier, at the baseline's number of queries, scores lower beyond
-    ``tolerance_se`` combined standard errors (our frontier point's SE and the baseline point's SE)."""
+    ``tolerance_se`` combined standard errors (our frontier point's SE and the baseline point's SE).
+
+    With ``within_our_range`` only baseline points asking no more than our most-asking point are checked:
+    the comparison is then limited to the query budgets our parameter grid reaches.
+    """
     ours = list(ours)
+    limit = max((p.mean_queries for p in ours), default=-np.inf) if within_our_range else np.inf
     violations = []
     for point in baseline:
+        if point.mean_queries > limit:
+            continue
         score, se = frontier_score_at(ours, point.mean_queries)
         margin = tolerance_se * float(np.hypot(se, point.se_score))
         if score + margin < point.mean_score:

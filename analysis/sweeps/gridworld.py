@@ -177,7 +177,7 @@ def run_gridworld_sweep(
 
 
 #: One setting per method for the quick demo of ``make run``.
-DEMO_SETTINGS = (("evoi", 0.001), ("uncertainty", 0.01), ("random", 0.2))
+DEMO_SETTINGS = (("evoi", 0.001), ("uncertainty", 0.001), ("random", 0.2))
 
 
 def run_gridworld_demo(

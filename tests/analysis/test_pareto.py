@@ -40,3 +40,10 @@ def test_plot_writes_a_png(tmp_path):
     out = tmp_path / "plot.png"
     plot_frontiers(points, out, title="test")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_dominance_can_be_limited_to_our_query_range():
+    ours = [point(0, 0.1, 0.01), point(4, 0.5, 0.01)]
+    beyond = [point(9, 0.9, 0.01, "uncertainty")]
+    assert len(dominance_violations(ours, beyond)) == 1
+    assert dominance_violations(ours, beyond, within_our_range=True) == []
