@@ -1,11 +1,12 @@
 """A task-conditioned Q-network evaluated for N task hypotheses in one batched call.
 
-The networks are stable-baselines3 DQN Q-networks (Linear-ReLU-...-Linear) whose input is the observation
-concatenated with a task encoding, ``x = [obs; omega]``. For a library of N fixed hypotheses the first layer
-splits as ``W1 x = W1_obs obs + W1_task omega``: the task half is computed once when the library is built, so
-a decision costs one (hidden,) product for the observation and the remaining layers for the N rows. The
-numpy path is what the server and the sweeps use; :meth:`TaskConditionedMLP.torch_q_values` evaluates the
-same weights through torch, the reference the fast path is tested against.
+The networks are stable-baselines3 DQN Q-networks (Linear-ReLU-...-Linear) whose input holds the task
+encoding omega in a block of columns (``task_start`` to ``task_start + task_dim``) and the observation in the
+others. For a library of N fixed hypotheses the first layer splits as ``W1 x = W1_obs obs + W1_task omega``:
+the task half is computed once when the library is built, so a decision costs one (hidden,) product for the
+observation and the remaining layers for the N rows. The numpy path is what the server and the sweeps use;
+:meth:`TaskConditionedMLP.torch_q_values` evaluates the same weights through torch, the reference the fast
+path is tested against.
 """
 
 from __future__ import annotations
@@ -30,18 +31,19 @@ class DenseLayer:
 
 
 class TaskConditionedMLP:
-    """A ReLU MLP ``Q([obs; omega]) -> (A,)`` with the input split at ``obs_dim``.
+    """A ReLU MLP over inputs that hold a task encoding in columns ``task_start : task_start + task_dim``.
 
     :param layers: dense layers in order; ReLU between them, none after the last.
-    :param obs_dim: length of the observation part of the input; the rest is the task encoding.
+    :param task_start: first input column of the task encoding.
+    :param task_dim: length of the task encoding; every other input column is the observation.
     """
 
-    def __init__(self, layers: list[DenseLayer], obs_dim: int) -> None:
+    def __init__(self, layers: list[DenseLayer], task_start: int, task_dim: int) -> None:
         if not layers:
             raise NetworkFormatError("a network needs at least one layer")
         in_dim = layers[0].weight.shape[1]
-        if not 0 < obs_dim < in_dim:
-            raise NetworkFormatError(f"obs_dim must lie in (0, {in_dim}), got {obs_dim}")
+        if task_dim < 1 or task_start < 0 or task_start + task_dim > in_dim or task_dim == in_dim:
+            raise NetworkFormatError(f"task columns [{task_start}, {task_start + task_dim}) do not fit {in_dim} inputs")
         for before, after in itertools.pairwise(layers):
             if after.weight.shape[1] != before.weight.shape[0]:
                 raise NetworkFormatError("consecutive layers do not fit together")
@@ -49,23 +51,49 @@ class TaskConditionedMLP:
             DenseLayer(np.ascontiguousarray(layer.weight, np.float32), layer.bias.astype(np.float32))
             for layer in layers
         ]
-        self.obs_dim = obs_dim
+        self.task_start = task_start
+        self.task_columns = np.arange(task_start, task_start + task_dim)
+        self.obs_columns = np.setdiff1d(np.arange(in_dim), self.task_columns)
         first = self.layers[0].weight
-        self._w_obs = np.ascontiguousarray(first[:, :obs_dim].T)
-        self._w_task = np.ascontiguousarray(first[:, obs_dim:].T)
+        self._w_obs = np.ascontiguousarray(first[:, self.obs_columns].T)
+        self._w_task = np.ascontiguousarray(first[:, self.task_columns].T)
         self._later = [(np.ascontiguousarray(layer.weight.T), layer.bias) for layer in self.layers[1:]]
 
     @property
     def task_dim(self) -> int:
         """Length of the task encoding."""
-        return self.layers[0].weight.shape[1] - self.obs_dim
+        return self.task_columns.size
+
+    @property
+    def obs_dim(self) -> int:
+        """Number of observation columns of the input."""
+        return self.obs_columns.size
+
+    @property
+    def input_dim(self) -> int:
+        return self.layers[0].weight.shape[1]
+
+    def observation_part(self, full_input: np.ndarray) -> np.ndarray:
+        """The observation columns of a full network input (whatever task encoding it holds)."""
+        full_input = np.asarray(full_input, dtype=np.float32).reshape(-1)
+        if full_input.shape[0] != self.input_dim:
+            raise NetworkFormatError(f"a full input has {self.input_dim} entries, got {full_input.shape[0]}")
+        return full_input[self.obs_columns]
+
+    def full_inputs(self, obs: np.ndarray, tasks: np.ndarray) -> np.ndarray:
+        """Full network inputs (N, input_dim) for one observation and N task encodings."""
+        tasks = np.asarray(tasks, dtype=np.float32)
+        x = np.empty((tasks.shape[0], self.input_dim), dtype=np.float32)
+        x[:, self.obs_columns] = np.asarray(obs, dtype=np.float32).reshape(1, -1)
+        x[:, self.task_columns] = tasks
+        return x
 
     @property
     def n_actions(self) -> int:
         return self.layers[-1].weight.shape[0]
 
     @classmethod
-    def from_sb3(cls, model: Any, obs_dim: int) -> TaskConditionedMLP:
+    def from_sb3(cls, model: Any, task_start: int, task_dim: int) -> TaskConditionedMLP:
         """Read the Q-network of a stable-baselines3 DQN (its ``q_net.q_net`` Sequential)."""
         import torch
 
@@ -75,7 +103,7 @@ class TaskConditionedMLP:
                 layers.append(DenseLayer(module.weight.detach().cpu().numpy(), module.bias.detach().cpu().numpy()))
             elif not isinstance(module, torch.nn.ReLU):
                 raise NetworkFormatError(f"unsupported layer {type(module).__name__}; expected Linear and ReLU")
-        return cls(layers, obs_dim)
+        return cls(layers, task_start, task_dim)
 
     def task_features(self, tasks: np.ndarray) -> np.ndarray:
         """The task half of the first layer plus its bias, for N task encodings (N, hidden)."""
@@ -100,12 +128,10 @@ class TaskConditionedMLP:
         return self.q_from_features(obs, self.task_features(tasks))
 
     def torch_q_values(self, obs: np.ndarray, tasks: np.ndarray) -> np.ndarray:
-        """The reference path: the full input ``[obs; omega]`` for every task through torch, float32."""
+        """The reference path: the full input of every task through torch, float32."""
         import torch
 
-        tasks = np.asarray(tasks, dtype=np.float32)
-        obs = np.asarray(obs, dtype=np.float32).reshape(1, -1).repeat(tasks.shape[0], axis=0)
-        x = torch.from_numpy(np.concatenate([obs, tasks], axis=1))
+        x = torch.from_numpy(self.full_inputs(obs, tasks))
         with torch.no_grad():
             for k, layer in enumerate(self.layers):
                 x = torch.nn.functional.linear(x, torch.from_numpy(layer.weight), torch.from_numpy(layer.bias))
@@ -115,7 +141,11 @@ class TaskConditionedMLP:
 
 
 class BoundLibrary:
-    """A :class:`backend.agent.HypothesisLibrary`: a task-conditioned network bound to N task encodings."""
+    """A :class:`backend.agent.HypothesisLibrary`: a task-conditioned network bound to N task encodings.
+
+    Observations are full network inputs (the env's task-conditioned observation); their own task columns
+    are replaced by each hypothesis's encoding.
+    """
 
     def __init__(self, network: TaskConditionedMLP, tasks: np.ndarray) -> None:
         self.network = network
@@ -127,5 +157,5 @@ class BoundLibrary:
         return self.tasks.shape[0]
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        """Q[N, A] (float64 for the querying core) at one observation."""
-        return self.network.q_from_features(obs, self._features).astype(np.float64)
+        """Q[N, A] (float64 for the querying core) at one full observation."""
+        return self.network.q_from_features(self.network.observation_part(obs), self._features).astype(np.float64)
