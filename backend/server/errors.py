@@ -16,6 +16,7 @@ a client can both branch on ``error`` and show ``detail``. A WebSocket closes wi
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 from fastapi import FastAPI, Request
@@ -23,6 +24,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 
 class ServerError(Exception):
@@ -95,13 +97,21 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
 """OpenAPI description of the error responses, attached to every router."""
 
 
-def error_body(status: int, code: str, detail: str, problems: list[dict[str, Any]] | None = None) -> JSONResponse:
+def error_body(
+    status: int,
+    code: str,
+    detail: str,
+    problems: list[dict[str, Any]] | None = None,
+    headers: Mapping[str, str] | None = None,
+) -> JSONResponse:
     """The one shape of error responses."""
     content: dict[str, Any] = {"error": code, "detail": detail}
     if problems is not None:
         content["problems"] = problems
-    headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
-    return JSONResponse(status_code=status, content=content, headers=headers)
+    all_headers = dict(headers or {})
+    if status == 401:
+        all_headers["WWW-Authenticate"] = "Bearer"
+    return JSONResponse(status_code=status, content=content, headers=all_headers or None)
 
 
 def _problem(error: dict[str, Any]) -> dict[str, Any]:
@@ -122,9 +132,23 @@ async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResp
     return error_body(422, "invalid_input", f"invalid request: {summary}", problems)
 
 
-async def _http_error(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+def _allowed_methods(request: Request) -> str:
+    """Every method some route serves at this path (Starlette names only the first matching route's)."""
+    methods: set[str] = set()
+    for route in request.app.router.routes:
+        match, _ = route.matches({**request.scope, "method": "GET"})
+        route_methods = getattr(route, "methods", None)
+        if match is not Match.NONE and route_methods:
+            methods |= set(route_methods)
+    return ", ".join(sorted(methods))
+
+
+async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
     code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
-    return error_body(exc.status_code, code, str(exc.detail))
+    headers = dict(exc.headers or {})
+    if exc.status_code == 405:
+        headers["Allow"] = _allowed_methods(request)
+    return error_body(exc.status_code, code, str(exc.detail), headers=headers)
 
 
 def install_error_handlers(app: FastAPI) -> None:

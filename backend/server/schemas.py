@@ -10,16 +10,38 @@ import math
 from datetime import datetime
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr, field_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+    field_validator,
+)
 
 from backend.server.protocol import SurveyItem
+
+
+def _not_a_bool(value: object) -> object:
+    if isinstance(value, bool):
+        raise ValueError("a number is expected, not true or false")
+    return value
+
+
+NOT_A_BOOL = BeforeValidator(_not_a_bool)
+"""For integers: JSON Schema's integers include 3.0 (so no strict mode), but true/false are not numbers."""
 
 ExternalId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,128}$")]
 Code = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{8,64}$")]
 PageId = Annotated[str, Field(pattern=r"^[a-z0-9-]{1,40}$")]
 OpaqueId = Annotated[str, Field(pattern=r"^[0-9a-f]{24}$")]
 ItemKey = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,39}$")]
-PageTime = Annotated[float, Field(ge=0, le=7 * 24 * 3600 * 1000, description="Time the page was open [ms].")]
+PageTime = Annotated[
+    float, Field(ge=0, le=7 * 24 * 3600 * 1000, strict=True, description="Time the page was open [ms].")
+]
 AnswerValue = StrictInt | StrictFloat | Annotated[StrictStr, Field(max_length=5000)]
 
 
@@ -135,7 +157,9 @@ class ConsentCreate(RequestModel):
 
 
 class SurveyCreate(RequestModel):
-    answers: dict[ItemKey, AnswerValue] = Field(max_length=100, description="Answer per item id.")
+    answers: dict[ItemKey, AnswerValue] = Field(
+        max_length=100, description="Answer per item id.", json_schema_extra={"additionalProperties": False}
+    )
     page_time_ms: PageTime | None = None
 
     @field_validator("answers")
@@ -167,12 +191,15 @@ ClientEventKind = Literal[
 DetailValue = StrictBool | StrictInt | StrictFloat | Annotated[StrictStr, Field(max_length=200)] | None
 
 
+ClientTime = Annotated[float, Field(ge=0, le=1e14, strict=True, description="Client clock, Unix epoch [ms].")]
+
+
 class ClientEventCreate(RequestModel):
     event_id: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$", description="Client's unique id of the event.")]
     kind: ClientEventKind
     page_id: PageId | None = None
     episode_id: OpaqueId | None = None
-    client_time_ms: Annotated[float, Field(ge=0, le=1e14, description="Client clock, Unix epoch [ms].")] | None = None
+    client_time_ms: ClientTime | None = None
     detail: dict[Annotated[str, Field(max_length=40)], DetailValue] | None = Field(None, max_length=20)
 
 
@@ -258,7 +285,7 @@ class ParticipantAdminPublic(BaseModel):
 
 
 class LinkCreate(RequestModel):
-    count: int = Field(1, ge=1, le=500)
+    count: Annotated[int, Field(ge=1, le=500), NOT_A_BOOL] = 1
     note: Annotated[str, Field(max_length=200)] | None = None
 
 
