@@ -20,7 +20,6 @@ from typing import Literal
 
 import cv2
 import numpy as np
-import pygame
 
 from backend.envs.errors import EnvError
 
@@ -45,6 +44,8 @@ def grab_frame(viewer: object) -> np.ndarray:
     Equal to highway-env's ``EnvViewer.get_image()`` (same surface), but read row-major in one copy: the stock
     call returns a transposed view whose later copy (for encoding) costs more than drawing the frame.
     """
+    import pygame  # imported late: highway-env, imported first, silences pygame's banner
+
     surface = viewer.screen if viewer.config["render_agent"] and not viewer.offscreen else viewer.sim_surface
     pixels = np.frombuffer(pygame.image.tobytes(surface, "RGB"), dtype=np.uint8)
     return pixels.reshape(surface.get_height(), surface.get_width(), 3)
