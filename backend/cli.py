@@ -12,6 +12,10 @@ sweep_app = typer.Typer(help="Simulation sweeps with simulated experts (Pareto f
 demo_app = typer.Typer(help="Short demonstrations that need nothing but this package.", no_args_is_help=True)
 app.add_typer(sweep_app, name="sweep")
 app.add_typer(demo_app, name="demo")
+train_app = typer.Typer(
+    help="Train Q-libraries (stable-baselines3), with checkpoints and resume.", no_args_is_help=True
+)
+app.add_typer(train_app, name="train")
 protocol_app = typer.Typer(help="Study protocols: check a file, print the JSON Schema.", no_args_is_help=True)
 app.add_typer(protocol_app, name="protocol")
 
@@ -45,6 +49,36 @@ def demo_gridworld(
     from analysis.sweeps.gridworld import run_gridworld_demo
 
     run_gridworld_demo(episodes=episodes, seed=seed)
+
+
+@train_app.command("driving")
+def train_driving(
+    steps: Annotated[
+        int, typer.Option(help="Total environment steps of the run (a resume continues to it).")
+    ] = 200_000,
+    n_envs: Annotated[int, typer.Option(help="Parallel environments.")] = 1,
+    seed: Annotated[int, typer.Option(help="Seed of initialisation, exploration and traffic.")] = 0,
+    checkpoint_dir: Annotated[Path, typer.Option(help="Checkpoint folder.")] = Path("models/checkpoints/driving"),
+    checkpoint_every: Annotated[int, typer.Option(help="Environment steps between checkpoints.")] = 10_000,
+    resume: Annotated[bool, typer.Option(help="Continue from the checkpoint in --checkpoint-dir.")] = False,
+    export_dir: Annotated[
+        Path | None, typer.Option(help="Write the trained network and its manifest here at the end.")
+    ] = None,
+) -> None:
+    """Train the task-conditioned driving DQN (paper hyperparameters), checkpointing as it goes."""
+    from models.driving.train import TrainConfig, export_checkpoint, train
+
+    config = TrainConfig(
+        total_steps=steps,
+        n_envs=n_envs,
+        seed=seed,
+        checkpoint_dir=checkpoint_dir,
+        checkpoint_every=checkpoint_every,
+        resume=resume,
+    )
+    train(config)
+    if export_dir is not None:
+        typer.echo(f"wrote {export_checkpoint(checkpoint_dir, export_dir)}")
 
 
 @app.command("bench")

@@ -1,0 +1,91 @@
+"""A tiny training run of the driving DQN: checkpoints, resume, export and the artifact loader."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.tasks import sample_tasks
+from models.driving.artifact import ArtifactError, load_network, read_manifest
+from models.driving.train import DQNHyperparameters, TrainConfig, export_checkpoint, read_state, train
+from models.mlp import BoundLibrary
+
+TINY = DQNHyperparameters(learning_starts=10, buffer_size=500, target_update_interval=10, net_arch=(32, 32))
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    checkpoint_dir = tmp_path_factory.mktemp("checkpoints")
+    config = TrainConfig(
+        total_steps=40, n_envs=1, seed=3, checkpoint_dir=checkpoint_dir, checkpoint_every=20, progress=False, hyper=TINY
+    )
+    model = train(config)
+    return config, model
+
+
+def test_checkpoints_record_progress(trained):
+    config, model = trained
+    state = read_state(config.checkpoint_dir)
+    assert state["steps"] == model.num_timesteps == 40
+    assert [entry["steps"] for entry in state["history"]] == [20, 40]
+    assert (config.checkpoint_dir / "model.zip").exists()
+    assert (config.checkpoint_dir / "replay_buffer.pkl").exists()
+    assert not list(config.checkpoint_dir.glob("tmp_*"))
+
+
+def test_resume_continues_to_the_new_total(trained, tmp_path):
+    config, _ = trained
+    import shutil
+
+    copy = tmp_path / "resumed"
+    shutil.copytree(config.checkpoint_dir, copy)
+    resumed = TrainConfig(
+        total_steps=60,
+        n_envs=1,
+        seed=3,
+        checkpoint_dir=copy,
+        checkpoint_every=20,
+        resume=True,
+        progress=False,
+        hyper=TINY,
+    )
+    model = train(resumed)
+    assert model.num_timesteps == 60
+    assert model.replay_buffer.size() == 60
+    assert [entry["steps"] for entry in read_state(copy)["history"]] == [20, 40, 60]
+
+
+def test_export_loads_through_the_library_loader(trained, tmp_path, rng):
+    config, model = trained
+    out = tmp_path / "artifact"
+    export_checkpoint(config.checkpoint_dir, out)
+    manifest = read_manifest(out)
+    assert manifest["training"]["steps"] == 40
+    assert manifest["layers"] == [[32, 39], [32, 32], [5, 32]]
+    network = load_network(out)
+    env = InterjectHighwayEnv(conditioned=True)
+    obs, _ = env.reset(seed=0)
+    tasks = np.stack([t.encode() for t in sample_tasks(rng, 9)])
+    library = BoundLibrary(network, tasks)
+    import torch
+
+    inputs = np.stack([np.concatenate([obs[:25], task, obs[36:]]) for task in tasks]).astype(np.float32)
+    with torch.no_grad():
+        expected = model.q_net(torch.from_numpy(inputs)).numpy()
+    np.testing.assert_allclose(library.q_values(obs), expected, rtol=1e-5, atol=1e-5)
+
+
+def test_tampered_weights_are_refused(trained, tmp_path):
+    config, _ = trained
+    out = tmp_path / "artifact"
+    export_checkpoint(config.checkpoint_dir, out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    manifest["sha256"] = "0" * 64
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ArtifactError, match="sha256"):
+        load_network(out)
+    with pytest.raises(ArtifactError, match="no driving Q-library"):
+        load_network(tmp_path / "nowhere")
