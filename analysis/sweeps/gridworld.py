@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from analysis.pareto import SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
+from backend.compute import use_one_thread
 from backend.envs.gridworld import HORIZON, GridWorld, TabularQLibrary, value_iteration
 from backend.querying import ArgmaxHuman, BoltzmannHuman, RepeatRule, SimulatedExpert, make_discrete_strategy
 
@@ -128,6 +129,7 @@ def run_point(config: GridSweepConfig, method: str, param: float) -> SweepPoint:
 
 
 def _run_point_star(args: tuple[GridSweepConfig, str, float]) -> SweepPoint:
+    use_one_thread()
     return run_point(*args)
 
 

@@ -14,6 +14,7 @@ from backend.bench.report import BenchResult, print_result, write_result
 #: benchmark name -> module under backend.bench that defines ``run()``
 BENCHMARKS: dict[str, str] = {
     "evoi": "backend.bench.evoi",
+    "decision": "backend.bench.decision",
     "road": "backend.bench.road",
 }
 

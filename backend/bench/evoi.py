@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from backend.bench.report import BenchCase, BenchResult
+from backend.compute import use_one_thread
 from backend.querying import EVOIStrategy, evoi_reference
 
 N_ACTIONS = 5
@@ -37,6 +38,7 @@ def reference_decision(q: np.ndarray, weights: np.ndarray) -> tuple[int, int]:
 
 def run() -> BenchResult:
     """Median latency of one EVOI decision for each library size N."""
+    use_one_thread()
     rng = np.random.default_rng(0)
     strategy = EVOIStrategy(c=0.0)
     cases = []
