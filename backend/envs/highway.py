@@ -152,6 +152,7 @@ class InterjectHighwayEnv(HighwayEnv):
         self.substeps: list[SubStep] = []
         self.traffic: list[np.ndarray] = []
         self.previous_command = _COMMAND_OTHER
+        self.last_features: RewardFeatures | None = None
         self._task_rng: np.random.Generator | None = None
         self._reseeded = False
         self._step_context: tuple[int, Any] | None = None
@@ -224,6 +225,7 @@ class InterjectHighwayEnv(HighwayEnv):
             self._step_context = None
         info["task"] = self.task
         info["substeps"] = list(self.substeps)
+        info["features"] = self.last_features
         return self._observation(obs), reward, terminated, truncated, info
 
     def _observation(self, kinematics: np.ndarray) -> np.ndarray:
@@ -273,43 +275,37 @@ class InterjectHighwayEnv(HighwayEnv):
     def _rewards(self, action: int) -> dict[str, float]:
         return self.reward_parts()
 
-    def reward_parts(self) -> dict[str, float]:
-        """The named reward parts of the current state and the step that led to it (module docstring)."""
-        ego, task = self.vehicle, self.task
-        lane = int(ego.target_lane_index[2])
-        forward_speed = float(ego.speed * np.cos(ego.heading))
+    def reward_features(self) -> RewardFeatures:
+        """What the reward reads from the current state and the step that led to it, before any task."""
+        ego = self.vehicle
         front, _ = self.road.neighbour_vehicles(ego, ego.lane_index)
-        gap = float(ego.lane_distance_to(front)) if front is not None else np.inf
         lane_change = acceleration_change = 0.0
         if self._step_context is not None:
             command, lane_before = self._step_context
             lane_change = float(ego.target_lane_index != lane_before)
             acceleration_change = float(command != _COMMAND_OTHER and command != self.previous_command)
-        return {
-            "collision": float(ego.crashed),
-            "lane": 1.0 - abs(lane - task.preferred_lane) / (LANES_COUNT - 1),
-            "speed": max(0.0, 1.0 - abs(forward_speed - task.desired_speed) / task.speed_tolerance),
-            "lane_change": lane_change,
-            "acceleration_change": acceleration_change,
-            "following": max(0.0, 1.0 - gap / task.following_distance),
-            "on_road": float(bool(ego.on_road)),
-        }
+        return RewardFeatures(
+            collision=float(ego.crashed),
+            lane=int(ego.target_lane_index[2]),
+            forward_speed=float(ego.speed * np.cos(ego.heading)),
+            gap=float(ego.lane_distance_to(front)) if front is not None else np.inf,
+            lane_change=lane_change,
+            acceleration_change=acceleration_change,
+            on_road=float(bool(ego.on_road)),
+        )
+
+    def reward_parts(self) -> dict[str, float]:
+        """The named reward parts of the current state and the step that led to it (module docstring)."""
+        return reward_parts_for(self.reward_features(), self.task)
 
     def reward_weights(self) -> dict[str, float]:
         """The weight of every reward part except ``on_road`` (a multiplier) under the current task."""
-        task = self.task
-        return {
-            "collision": COLLISION_WEIGHT,
-            "lane": task.lane_weight,
-            "speed": task.speed_weight,
-            "lane_change": -task.lane_change_penalty,
-            "acceleration_change": -task.accel_change_penalty,
-            "following": FOLLOWING_WEIGHT,
-        }
+        return reward_weights_for(self.task)
 
     def _reward(self, action: int) -> float:
-        parts = self.reward_parts()
-        return combine_reward(parts, self.reward_weights(), normalize=self.config["normalize_reward"])
+        self.last_features = self.reward_features()
+        parts = reward_parts_for(self.last_features, self.task)
+        return combine_reward(parts, reward_weights_for(self.task), normalize=self.config["normalize_reward"])
 
     # -- snapshots and previews -----------------------------------------------------------------------------
 
@@ -365,6 +361,53 @@ class InterjectHighwayEnv(HighwayEnv):
             self.restore(saved)
             self.frames, self.substeps, self.traffic = records
         return Preview(action=int(action), frames=frames, substeps=substeps, reward=reward, crashed=crashed)
+
+
+@dataclass(frozen=True)
+class RewardFeatures:
+    """The task-independent quantities the reward of one step is computed from.
+
+    Recording them (``info["features"]``) lets a trajectory be scored under any other task without
+    simulating it again: :func:`task_reward` gives exactly the reward the env would have paid.
+    """
+
+    collision: float  # 1 if the ego car crashed
+    lane: int  # target lane index, 0 = leftmost
+    forward_speed: float  # [m/s] speed * cos(heading)
+    gap: float  # [m] distance to the car ahead in the ego lane (inf if none)
+    lane_change: float  # 1 if this step began a lane change
+    acceleration_change: float  # 1 if this step changed the longitudinal command to FASTER or SLOWER
+    on_road: float  # 1 on the road, else 0 (a multiplier of the reward)
+
+
+def reward_parts_for(features: RewardFeatures, task: DrivingTask) -> dict[str, float]:
+    """The named parts of the module docstring, each in [0, 1], for ``task``."""
+    return {
+        "collision": features.collision,
+        "lane": 1.0 - abs(features.lane - task.preferred_lane) / (LANES_COUNT - 1),
+        "speed": max(0.0, 1.0 - abs(features.forward_speed - task.desired_speed) / task.speed_tolerance),
+        "lane_change": features.lane_change,
+        "acceleration_change": features.acceleration_change,
+        "following": max(0.0, 1.0 - features.gap / task.following_distance),
+        "on_road": features.on_road,
+    }
+
+
+def reward_weights_for(task: DrivingTask) -> dict[str, float]:
+    """The weight of every part except ``on_road`` (a multiplier) under ``task``."""
+    return {
+        "collision": COLLISION_WEIGHT,
+        "lane": task.lane_weight,
+        "speed": task.speed_weight,
+        "lane_change": -task.lane_change_penalty,
+        "acceleration_change": -task.accel_change_penalty,
+        "following": FOLLOWING_WEIGHT,
+    }
+
+
+def task_reward(features: RewardFeatures, task: DrivingTask, normalize: bool = True) -> float:
+    """The reward the env pays for a step with these features under ``task``."""
+    return combine_reward(reward_parts_for(features, task), reward_weights_for(task), normalize=normalize)
 
 
 def combine_reward(parts: dict[str, float], weights: dict[str, float], normalize: bool = True) -> float:
