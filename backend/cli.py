@@ -40,6 +40,50 @@ def sweep_gridworld(
     run_gridworld_sweep(config, out=out, plot=plot, workers=workers)
 
 
+def parse_grids(specs: list[str]) -> dict[str, tuple[float, ...]]:
+    """``method=v1,v2,...`` options into a grid per method."""
+    grids = {}
+    for spec in specs:
+        method, _, values = spec.partition("=")
+        if not values:
+            raise typer.BadParameter(f"expected METHOD=V1,V2,... got {spec!r}")
+        grids[method.strip()] = tuple(float(v) for v in values.split(","))
+    return grids
+
+
+@sweep_app.command("driving")
+def sweep_driving(
+    out: Annotated[Path, typer.Option(help="CSV file to write, one row per (method, parameter).")],
+    plot: Annotated[Path | None, typer.Option(help="PNG file for the Pareto frontiers.")] = None,
+    episodes: Annotated[int, typer.Option(help="Evaluation episodes per point.")] = 50,
+    hypotheses: Annotated[int, typer.Option(help="Tasks in the robot's library.")] = 100,
+    seed: Annotated[int, typer.Option(help="Seed of evaluation tasks, traffic, expert and strategies.")] = 0,
+    library_seed: Annotated[int, typer.Option(help="Seed of the library's tasks.")] = 1,
+    beta: Annotated[float, typer.Option(help="Precision of the robot's model and of the expert.")] = 10.0,
+    duration: Annotated[int, typer.Option(help="Episode length [s].")] = 40,
+    grid: Annotated[
+        list[str] | None, typer.Option(help="METHOD=V1,V2,... (repeatable); default: the paper's grids.")
+    ] = None,
+    model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
+    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+) -> None:
+    """The paper's driving simulation: EVOI, Uncertainty and Random with a simulated Boltzmann expert."""
+    from analysis.sweeps.driving import PAPER_DRIVING_GRIDS, DrivingSweepConfig, run_driving_sweep
+    from models.driving.artifact import PRETRAINED_DIR
+
+    config = DrivingSweepConfig(
+        episodes=episodes,
+        n_hypotheses=hypotheses,
+        library_seed=library_seed,
+        seed=seed,
+        beta=beta,
+        duration=duration,
+        model_dir=model_dir or PRETRAINED_DIR,
+    )
+    grids = {**PAPER_DRIVING_GRIDS, **parse_grids(grid or [])}
+    run_driving_sweep(config, grids, out=out, plot=plot, workers=workers)
+
+
 @demo_app.command("gridworld")
 def demo_gridworld(
     episodes: Annotated[int, typer.Option(help="Episodes per method.")] = 100,

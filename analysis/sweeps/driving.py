@@ -1,0 +1,197 @@
+"""The paper's driving simulation experiment (Sec. IV-A, Fig. 3): EVOI, Random and Uncertainty with a
+simulated expert, over parameter grids, on the task-conditioned Q-library.
+
+The robot's hypotheses are 100 tasks from the prior (``library_seed``); each evaluation episode draws its true
+task separately (not in the library) and its traffic from ``SeedSequence([seed, episode])``, identical across
+methods and parameters (common random numbers). The simulated expert answers with a Boltzmann model
+(beta 10) of the network conditioned on the true task. The score of an episode is its return under the true
+task (the env's reward, in [0, 1] per step, summed over the 40 steps).
+"""
+
+from __future__ import annotations
+
+import csv
+import multiprocessing
+import os
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from analysis.pareto import SweepPoint, plot_frontiers
+from backend.agent import OnlineAgent
+from backend.compute import use_one_thread
+from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.tasks import DrivingTask, sample_task, sample_tasks
+from backend.querying import BoltzmannHuman, RepeatRule, make_discrete_strategy
+from models.driving.artifact import PRETRAINED_DIR, load_network
+from models.mlp import BoundLibrary, TaskConditionedMLP
+
+#: The paper's driving grids (appendix B); Uncertainty's depend on the Q scale and are re-calibrated.
+PAPER_DRIVING_GRIDS: dict[str, tuple[float, ...]] = {
+    "evoi": (0.002, 0.01, 0.05, 0.25, 1.25),
+    "uncertainty": (30.67, 46.0, 69.0, 103.5, 155.25),
+    "random": (0.025, 0.05, 0.1, 0.2, 0.4),
+}
+DRIVING_CSV_COLUMNS = ("method", "param", "mean_queries", "mean_score", "se_score", "episodes", "crash_rate")
+
+
+@dataclass(frozen=True)
+class DrivingSweepConfig:
+    """One driving sweep.
+
+    :param episodes: evaluation episodes per (method, parameter) point.
+    :param n_hypotheses: size of the robot's task library.
+    :param library_seed: seed of the library's tasks.
+    :param seed: seed of the evaluation tasks, the traffic, the expert and the strategies.
+    :param beta: precision of the robot's model and of the simulated expert.
+    :param duration: episode length [s] (the paper's 40).
+    :param model_dir: the shipped network's folder.
+    """
+
+    episodes: int = 50
+    n_hypotheses: int = 100
+    library_seed: int = 1
+    seed: int = 0
+    beta: float = 10.0
+    duration: int = 40
+    repeat_rule: RepeatRule = RepeatRule.EXCLUDE
+    model_dir: Path = PRETRAINED_DIR
+
+
+@dataclass(frozen=True)
+class DrivingEpisode:
+    """Outcome of one simulated driving episode."""
+
+    score: float
+    queries: int
+    crashed: bool
+    steps: int
+
+
+@cache
+def _network(model_dir: Path) -> TaskConditionedMLP:
+    return load_network(model_dir)
+
+
+def library_tasks(config: DrivingSweepConfig) -> list[DrivingTask]:
+    """The robot's hypotheses: ``n_hypotheses`` prior samples from ``library_seed``."""
+    return sample_tasks(np.random.default_rng(config.library_seed), config.n_hypotheses)
+
+
+def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
+    """Independent (task and traffic, expert, strategy) generators of one evaluation episode."""
+    streams = np.random.SeedSequence([seed, episode]).spawn(3)
+    return tuple(np.random.default_rng(s) for s in streams)  # type: ignore[return-value]
+
+
+def run_driving_episode(
+    config: DrivingSweepConfig,
+    network: TaskConditionedMLP,
+    agent: OnlineAgent,
+    env: InterjectHighwayEnv,
+    episode: int,
+) -> DrivingEpisode:
+    """One episode: the expert knows the true task; the agent acts and asks until a crash or the time limit."""
+    task_rng, expert_rng, strategy_rng = episode_streams(config.seed, episode)
+    true_task = sample_task(task_rng)
+    traffic_seed = int(task_rng.integers(2**31))
+    expert = BoltzmannHuman(config.beta)
+    true_features = network.task_features(true_task.encode()[None])
+    obs, _ = env.reset(seed=traffic_seed, options={"task": true_task})
+    agent.reset()
+    score, crashed, steps = 0.0, False, 0
+    while True:
+        agent.observe(obs)
+        q_true = network.q_from_features(network.observation_part(obs), true_features)[0]
+        decision = agent.decide(strategy_rng)
+        while decision.is_query:
+            first, second = decision.pair
+            chosen = 0 if expert.prefers_first(q_true[first], q_true[second], expert_rng) else 1
+            agent.learn(decision, chosen)
+            decision = agent.decide(strategy_rng)
+        obs, reward, terminated, truncated, info = env.step(int(decision.action))
+        score += float(reward)
+        steps += 1
+        if terminated or truncated:
+            crashed = bool(info.get("crashed", False))
+            return DrivingEpisode(score, agent.n_queries, crashed, steps)
+
+
+@dataclass(frozen=True)
+class DrivingPoint:
+    """A sweep point with the crash rate the driving CSV adds."""
+
+    point: SweepPoint
+    crash_rate: float
+
+
+def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> DrivingPoint:
+    """Every evaluation episode of one (method, parameter) point."""
+    use_one_thread()
+    network = _network(config.model_dir)
+    tasks = np.stack([t.encode() for t in library_tasks(config)])
+    agent = OnlineAgent(
+        BoundLibrary(network, tasks), make_discrete_strategy(method, param), config.beta, repeat_rule=config.repeat_rule
+    )
+    env = InterjectHighwayEnv(config={"duration": config.duration}, fast=True, conditioned=True)
+    results = [run_driving_episode(config, network, agent, env, k) for k in range(config.episodes)]
+    env.close()
+    scores = np.array([r.score for r in results])
+    se = float(scores.std(ddof=1) / np.sqrt(len(scores))) if len(scores) > 1 else 0.0
+    point = SweepPoint(
+        method, float(param), float(np.mean([r.queries for r in results])), float(scores.mean()), se, len(results)
+    )
+    return DrivingPoint(point, float(np.mean([r.crashed for r in results])))
+
+
+def _run_star(job: tuple[DrivingSweepConfig, str, float]) -> DrivingPoint:
+    return run_driving_point(*job)
+
+
+def run_driving_points(jobs: list[tuple[DrivingSweepConfig, str, float]], workers: int = 0) -> list[DrivingPoint]:
+    """Run points in worker processes (``workers=0``: one per core), in job order, with a progress bar."""
+    workers = workers or os.cpu_count() or 1
+    if workers == 1:
+        return [_run_star(job) for job in tqdm(jobs, desc="driving sweep", unit="point")]
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        return list(tqdm(pool.imap(_run_star, jobs), total=len(jobs), desc="driving sweep", unit="point"))
+
+
+def write_driving_csv(points: list[DrivingPoint], out: Path) -> None:
+    """One row per (method, parameter), columns :data:`DRIVING_CSV_COLUMNS`."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(DRIVING_CSV_COLUMNS)
+        for item in points:
+            p = item.point
+            writer.writerow(
+                [
+                    p.method,
+                    f"{p.param:.6g}",
+                    f"{p.mean_queries:.4f}",
+                    f"{p.mean_score:.4f}",
+                    f"{p.se_score:.4f}",
+                    p.episodes,
+                    f"{item.crash_rate:.4f}",
+                ]
+            )
+
+
+def run_driving_sweep(
+    config: DrivingSweepConfig,
+    grids: dict[str, tuple[float, ...]],
+    out: Path,
+    plot: Path | None = None,
+    workers: int = 0,
+) -> list[DrivingPoint]:
+    """The sweep over ``grids`` (method -> parameters): CSV, and the Pareto plot if ``plot`` is given."""
+    jobs = [(config, method, float(p)) for method, params in grids.items() for p in params]
+    points = run_driving_points(jobs, workers)
+    write_driving_csv(points, out)
+    if plot is not None:
+        plot_frontiers([p.point for p in points], plot, title=f"Driving: Boltzmann expert, beta={config.beta:g}")
+    return points

@@ -1,0 +1,88 @@
+"""The driving sweep on a development network (seeded random weights, labelled as such): it runs end to end,
+is reproducible from its seeds, and shares its episodes across methods."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from analysis.sweeps.driving import DRIVING_CSV_COLUMNS, DrivingSweepConfig, run_driving_point
+from backend.envs.tasks import ENCODING_SIZE
+from models.driving.artifact import TASK_START, export_network
+from models.mlp import DenseLayer, TaskConditionedMLP
+
+
+@pytest.fixture(scope="module")
+def dev_model_dir(tmp_path_factory):
+    """A DEVELOPMENT network for tests only: seeded random weights in the shipped layout."""
+    rng = np.random.default_rng(0)
+    sizes = [TASK_START + ENCODING_SIZE + 3, 32, 5]
+    layers = [
+        DenseLayer((rng.normal(size=(o, i)) / np.sqrt(i)).astype(np.float32), rng.normal(size=o).astype(np.float32))
+        for i, o in itertools.pairwise(sizes)
+    ]
+    out = tmp_path_factory.mktemp("dev_model")
+    export_network(TaskConditionedMLP(layers, TASK_START, ENCODING_SIZE), out, training={"development": True})
+    return out
+
+
+def config(model_dir, **overrides) -> DrivingSweepConfig:
+    return DrivingSweepConfig(**{"episodes": 2, "n_hypotheses": 12, "duration": 3, "model_dir": model_dir, **overrides})
+
+
+def test_point_is_reproducible_and_counts_queries(dev_model_dir):
+    first = run_driving_point(config(dev_model_dir), "random", 1.0)
+    again = run_driving_point(config(dev_model_dir), "random", 1.0)
+    assert first == again
+    assert first.point.mean_queries >= 3  # p = 1 asks at every decision (3 steps per episode)
+    silent = run_driving_point(config(dev_model_dir), "random", 0.0)
+    assert silent.point.mean_queries == 0.0
+    assert 0.0 <= silent.crash_rate <= 1.0
+
+
+def test_methods_that_never_ask_drive_the_same_episodes(dev_model_dir):
+    never = [run_driving_point(config(dev_model_dir), m, p) for m, p in (("evoi", 1e9), ("uncertainty", 1e9))]
+    assert never[0].point.mean_score == never[1].point.mean_score
+    assert never[0].crash_rate == never[1].crash_rate
+
+
+def test_cli_writes_the_csv(dev_model_dir, tmp_path):
+    out = tmp_path / "driving.csv"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "backend.cli",
+            "sweep",
+            "driving",
+            "--out",
+            str(out),
+            "--episodes",
+            "1",
+            "--hypotheses",
+            "5",
+            "--duration",
+            "2",
+            "--workers",
+            "1",
+            "--model-dir",
+            str(dev_model_dir),
+            "--grid",
+            "evoi=0.01",
+            "--grid",
+            "uncertainty=0.1",
+            "--grid",
+            "random=0.5",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    with out.open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert tuple(rows[0]) == DRIVING_CSV_COLUMNS
+    assert [r["method"] for r in rows] == ["evoi", "uncertainty", "random"]
