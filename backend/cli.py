@@ -12,6 +12,8 @@ sweep_app = typer.Typer(help="Simulation sweeps with simulated experts (Pareto f
 demo_app = typer.Typer(help="Short demonstrations that need nothing but this package.", no_args_is_help=True)
 app.add_typer(sweep_app, name="sweep")
 app.add_typer(demo_app, name="demo")
+evaluate_app = typer.Typer(help="Evaluate trained Q-libraries on held-out tasks.", no_args_is_help=True)
+app.add_typer(evaluate_app, name="evaluate")
 train_app = typer.Typer(
     help="Train Q-libraries (stable-baselines3), with checkpoints and resume.", no_args_is_help=True
 )
@@ -123,6 +125,32 @@ def train_driving(
     train(config)
     if export_dir is not None:
         typer.echo(f"wrote {export_checkpoint(checkpoint_dir, export_dir)}")
+
+
+@evaluate_app.command("driving")
+def evaluate_driving(
+    out: Annotated[Path, typer.Option(help="Folder for per_task.csv, specificity.npy/png, summary.json.")] = Path(
+        "analysis/results/driving/evaluation"
+    ),
+    tasks: Annotated[int, typer.Option(help="Held-out tasks.")] = 200,
+    episodes_per_task: Annotated[int, typer.Option(help="Episodes per task (shared traffic seeds).")] = 2,
+    task_seed: Annotated[int, typer.Option(help="Seed of the held-out tasks.")] = 2024,
+    duration: Annotated[int, typer.Option(help="Episode length [s].")] = 40,
+    model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
+    write_manifest: Annotated[bool, typer.Option(help="Store the figures in the model's manifest.")] = False,
+    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+) -> None:
+    """Greedy task-conditioned policy on held-out tasks: return, crashes, adherence, task specificity."""
+    from models.driving.artifact import PRETRAINED_DIR
+    from models.driving.evaluate import EvaluationConfig, evaluate, write_evaluation
+
+    directory = model_dir or PRETRAINED_DIR
+    config = EvaluationConfig(
+        n_tasks=tasks, episodes_per_task=episodes_per_task, task_seed=task_seed, duration=duration, model_dir=directory
+    )
+    summary, matrix, rows = evaluate(config, workers)
+    write_evaluation(summary, matrix, rows, out, manifest_dir=directory if write_manifest else None)
+    typer.echo(summary)
 
 
 @app.command("bench")

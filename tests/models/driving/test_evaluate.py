@@ -1,0 +1,48 @@
+"""Evaluation of the driving policy on a development network (seeded random weights, labelled as such)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from backend.envs.highway import InterjectHighwayEnv, task_reward
+from backend.envs.tasks import ENCODING_SIZE, sample_tasks
+from models.driving.artifact import TASK_START, export_network, load_network
+from models.driving.evaluate import EvaluationConfig, drive_greedy, evaluate, write_evaluation
+from models.mlp import DenseLayer, TaskConditionedMLP
+
+
+@pytest.fixture(scope="module")
+def dev_model_dir(tmp_path_factory):
+    """A DEVELOPMENT network for tests only: seeded random weights in the shipped layout."""
+    rng = np.random.default_rng(1)
+    sizes = [TASK_START + ENCODING_SIZE + 3, 16, 5]
+    layers = [
+        DenseLayer((rng.normal(size=(o, i)) / np.sqrt(i)).astype(np.float32), rng.normal(size=o).astype(np.float32))
+        for i, o in itertools.pairwise(sizes)
+    ]
+    out = tmp_path_factory.mktemp("dev_model")
+    export_network(TaskConditionedMLP(layers, TASK_START, ENCODING_SIZE), out, training={"development": True})
+    return out
+
+
+def test_specificity_matrix_scores_each_trajectory_under_every_task(dev_model_dir, tmp_path):
+    config = EvaluationConfig(n_tasks=3, episodes_per_task=1, duration=3, model_dir=dev_model_dir)
+    summary, matrix, rows = evaluate(config, workers=1)
+    assert matrix.shape == (3, 3)
+    tasks = sample_tasks(np.random.default_rng(config.task_seed), 3)
+    network = load_network(dev_model_dir)
+    env = InterjectHighwayEnv(config={"duration": 3}, conditioned=True)
+    trajectory = drive_greedy(config, tasks[1], config.traffic_seed, env, network)
+    for j, task in enumerate(tasks):
+        assert matrix[1, j] == pytest.approx(sum(task_reward(f, task) for f in trajectory.features))
+    assert rows[1]["return"] == pytest.approx(matrix[1, 1])
+    assert summary.n_tasks == 3 and 0.0 <= summary.specific_fraction <= 1.0
+    write_evaluation(summary, matrix, rows, tmp_path / "eval", manifest_dir=dev_model_dir)
+    manifest = json.loads((dev_model_dir / "manifest.json").read_text())
+    assert manifest["evaluation"]["n_tasks"] == 3
+    assert (tmp_path / "eval" / "specificity.png").stat().st_size > 0
+    np.testing.assert_array_equal(np.load(tmp_path / "eval" / "specificity.npy"), matrix)
