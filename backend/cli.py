@@ -153,6 +153,46 @@ def evaluate_driving(
     typer.echo(summary)
 
 
+@app.command("calibrate")
+def calibrate(
+    protocol: Annotated[Path, typer.Option(help="Protocol YAML whose condition parameters are rewritten.")],
+    target_queries: Annotated[float, typer.Option(help="Queries per episode every method should ask.")],
+    episodes: Annotated[int, typer.Option(help="Simulated episodes per tried parameter.")] = 10,
+    iterations: Annotated[int, typer.Option(help="Bisection steps per condition.")] = 8,
+    hypotheses: Annotated[int, typer.Option(help="Tasks in the robot's library.")] = 100,
+    seed: Annotated[int, typer.Option(help="Seed of the simulated participants and traffic.")] = 0,
+    model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
+    dry_run: Annotated[bool, typer.Option(help="Print the parameters without writing the file.")] = False,
+) -> None:
+    """Find, by simulation, each condition's parameter so that it asks about Q questions per episode."""
+    from analysis.calibrate import calibrate_condition
+    from analysis.sweeps.driving import DrivingSweepConfig
+    from backend.server.protocol.edit import set_condition_parameter
+    from backend.server.protocol.loader import load_protocol
+    from models.driving.artifact import PRETRAINED_DIR
+
+    loaded = load_protocol(protocol)
+    simulation = DrivingSweepConfig(
+        episodes=episodes,
+        n_hypotheses=hypotheses,
+        seed=seed,
+        duration=int(loaded.protocol.episodes.duration_s),
+        model_dir=model_dir or PRETRAINED_DIR,
+    )
+    text = loaded.text
+    for index, condition in enumerate(loaded.protocol.conditions):
+        result = calibrate_condition(condition.method, condition.beta, target_queries, simulation, iterations)
+        (key,) = condition.parameters
+        typer.echo(
+            f"{condition.id}: {condition.method} {key} = {result.parameter:.6g} "
+            f"-> {result.mean_queries:.2f} queries per episode"
+        )
+        text = set_condition_parameter(text, index, key, result.parameter)
+    if not dry_run:
+        protocol.write_text(text)
+        typer.echo(f"wrote {protocol}")
+
+
 @app.command("bench")
 def bench(
     name: Annotated[str | None, typer.Argument(help="One benchmark to run (default: all).")] = None,

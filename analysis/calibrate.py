@@ -1,0 +1,73 @@
+"""Find each method's parameter so that it asks a target number of queries per episode (by simulation).
+
+The paper tuned its methods "to ask similar numbers of questions"; thresholds depend on the scale of the
+Q-functions, so they must be found again for every Q-library. Queries per episode fall monotonically as the
+EVOI threshold c or the Uncertainty threshold rises and grow with Random's p, so a bisection (in log space
+for the thresholds) on the simulated mean finds the parameter. Every evaluation runs the same episodes
+(common random numbers of :mod:`analysis.sweeps.driving`), which keeps the simulated curve monotone in
+practice and the result reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from analysis.sweeps.driving import DrivingSweepConfig, run_driving_point
+
+#: search brackets per method: (low, high, log-scale search)
+BRACKETS: dict[str, tuple[float, float, bool]] = {
+    "evoi": (1e-6, 10.0, True),
+    "uncertainty": (1e-6, 100.0, True),
+    "random": (0.0, 1.0, False),
+}
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """The chosen parameter, its simulated mean queries, and every (parameter, queries) tried."""
+
+    method: str
+    parameter: float
+    mean_queries: float
+    tried: list[tuple[float, float]] = field(default_factory=list)
+
+
+def bisect_parameter(
+    queries_at: Callable[[float], float],
+    method: str,
+    target: float,
+    iterations: int = 10,
+) -> CalibrationResult:
+    """Bisection on ``queries_at`` (mean queries per episode as a function of the parameter) for ``target``."""
+    low, high, log_scale = BRACKETS[method]
+    increasing = method == "random"
+    tried: list[tuple[float, float]] = []
+
+    def midpoint(a: float, b: float) -> float:
+        return math.sqrt(a * b) if log_scale else (a + b) / 2
+
+    for _ in range(iterations):
+        middle = midpoint(low, high)
+        value = queries_at(middle)
+        tried.append((middle, value))
+        asks_too_much = value > target
+        if asks_too_much == increasing:
+            high = middle
+        else:
+            low = middle
+    best = min(tried, key=lambda item: (abs(item[1] - target), item[0]))
+    return CalibrationResult(method, best[0], best[1], tried)
+
+
+def calibrate_condition(
+    method: str, beta: float, target: float, simulation: DrivingSweepConfig, iterations: int = 10
+) -> CalibrationResult:
+    """Calibrate one condition by simulated participants (Boltzmann experts with the condition's beta)."""
+    config = DrivingSweepConfig(**{**simulation.__dict__, "beta": beta})
+
+    def queries_at(parameter: float) -> float:
+        return run_driving_point(config, method, parameter).point.mean_queries
+
+    return bisect_parameter(queries_at, method, target, iterations)

@@ -1,0 +1,84 @@
+"""Calibration by bisection finds the parameter that asks the target number of queries."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from analysis.calibrate import bisect_parameter
+
+
+def test_bisection_on_a_decreasing_threshold_curve():
+    # Queries fall with the threshold: 12 / (1 + log10(1 + c / 1e-3)); target 6 at c = 9e-3.
+    def curve(c: float) -> float:
+        return 12 / (1 + math.log10(1 + c / 1e-3))
+
+    result = bisect_parameter(curve, "evoi", target=6.0, iterations=30)
+    assert result.parameter == pytest.approx(9e-3, rel=1e-3)
+    assert result.mean_queries == pytest.approx(6.0, abs=1e-3)
+    assert len(result.tried) == 30
+
+
+def test_bisection_on_an_increasing_probability_curve():
+    result = bisect_parameter(lambda p: 40 * p, "random", target=8.0, iterations=20)
+    assert result.parameter == pytest.approx(0.2, abs=1e-5)
+
+
+def test_a_step_curve_returns_the_closest_point_tried():
+    result = bisect_parameter(lambda c: 10.0 if c < 0.01 else 0.0, "uncertainty", target=4.0, iterations=12)
+    assert result.mean_queries in (0.0, 10.0)
+    assert result.parameter == pytest.approx(0.01, rel=0.05)
+
+
+def test_calibrate_command_rewrites_the_protocol(tmp_path):
+    import itertools
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    from backend.envs.tasks import ENCODING_SIZE
+    from backend.server.protocol.loader import load_protocol
+    from models.driving.artifact import TASK_START, export_network
+    from models.mlp import DenseLayer, TaskConditionedMLP
+
+    # A DEVELOPMENT network for this test only (seeded random weights in the shipped layout).
+    rng = np.random.default_rng(2)
+    sizes = [TASK_START + ENCODING_SIZE + 3, 16, 5]
+    layers = [
+        DenseLayer((rng.normal(size=(o, i)) / np.sqrt(i)).astype(np.float32), rng.normal(size=o).astype(np.float32))
+        for i, o in itertools.pairwise(sizes)
+    ]
+    model_dir = tmp_path / "dev_model"
+    export_network(TaskConditionedMLP(layers, TASK_START, ENCODING_SIZE), model_dir, training={"development": True})
+    source = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
+    protocol = tmp_path / "demo.yaml"
+    protocol.write_text(source.read_text().replace("duration_s: 20", "duration_s: 3"))
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "backend.cli",
+            "calibrate",
+            "--protocol",
+            str(protocol),
+            "--target-queries",
+            "1",
+            "--episodes",
+            "1",
+            "--iterations",
+            "2",
+            "--hypotheses",
+            "6",
+            "--model-dir",
+            str(model_dir),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    before = load_protocol(source).protocol
+    after = load_protocol(protocol).protocol
+    assert [c.id for c in after.conditions] == [c.id for c in before.conditions]
+    assert any(a.parameter != b.parameter for a, b in zip(after.conditions, before.conditions, strict=True))
