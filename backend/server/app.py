@@ -10,6 +10,7 @@ from fastapi.routing import APIRoute
 
 from backend.server.db.engine import Database
 from backend.server.db.migrate import upgrade_database
+from backend.server.episodes.service import EpisodeService
 from backend.server.errors import install_error_handlers
 from backend.server.middleware import BodySizeLimit
 from backend.server.protocol import LoadedProtocol, load_protocol
@@ -17,6 +18,7 @@ from backend.server.routes import admin, meta, participant
 from backend.server.services.studies import ProtocolCache, register_study
 from backend.server.settings import Settings
 from backend.server.state import ServerState
+from backend.server.ws import route as stream
 
 
 def _operation_id(route: APIRoute) -> str:
@@ -34,10 +36,16 @@ def create_app(settings: Settings | None = None, loaded: LoadedProtocol | None =
     with db.session(write=True) as session:
         register_study(session, loaded)
 
+    episodes = EpisodeService(settings)
+
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
-        yield
-        db.dispose()
+        episodes.start()
+        try:
+            yield
+        finally:
+            episodes.stop()
+            db.dispose()
 
     app = FastAPI(
         title="Interject study server",
@@ -47,11 +55,17 @@ def create_app(settings: Settings | None = None, loaded: LoadedProtocol | None =
         generate_unique_id_function=_operation_id,
     )
     app.state.interject = ServerState(
-        settings=settings, db=db, protocols=ProtocolCache(), admin_token=admin_token, study_slug=loaded.protocol.slug
+        settings=settings,
+        db=db,
+        protocols=ProtocolCache(),
+        admin_token=admin_token,
+        study_slug=loaded.protocol.slug,
+        episodes=episodes,
     )
     install_error_handlers(app)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.include_router(meta.router)
     app.include_router(participant.router)
     app.include_router(admin.router)
+    app.include_router(stream.router)
     return app

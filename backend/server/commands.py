@@ -50,17 +50,21 @@ def serve(protocol: Path | None, db: str | None, host: str | None, port: int | N
     from backend.server.app import create_app
     from backend.server.services.studies import StudyChangedError
     from backend.server.settings import Settings
+    from models.driving.artifact import ArtifactError, read_manifest
 
     overrides = {"protocol_path": protocol, "database_url": db, "host": host, "port": port}
     try:
         settings = Settings(**{key: value for key, value in overrides.items() if value is not None})
         token, created = settings.ensure_admin_token()
         loaded = load_protocol(settings.protocol_path)
+        manifest = read_manifest(settings.model_dir)
         app = create_app(settings, loaded)
     except ValidationError as exc:
         raise _fail("; ".join(error["msg"].removeprefix("Value error, ") for error in exc.errors())) from exc
     except ProtocolError as exc:
         raise _fail("the protocol has problems:\n" + str(exc)) from exc
+    except ArtifactError as exc:
+        raise _fail(f"{exc} (the episodes need the driving Q-library; set INTERJECT_MODEL_DIR)") from exc
     except (StudyChangedError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from exc
     base = settings.base_url
@@ -77,6 +81,7 @@ def serve(protocol: Path | None, db: str | None, host: str | None, port: int | N
     if entry.links:
         typer.echo(f"  one-time links: POST {base}/api/v1/admin/studies/{slug}/links")
     typer.echo(f"  researcher link: {base}/admin   (API: {base}/docs)")
+    typer.echo(f"  driving model: {settings.model_dir} (sha256 {manifest['sha256'][:12]})")
     if created:
         typer.echo(f"  admin token (generated now, kept in {settings.admin_token_file}): {token}")
     elif settings.admin_token is None:

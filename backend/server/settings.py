@@ -60,6 +60,19 @@ class Settings(BaseSettings):
     touch_interval_s: float = Field(
         30.0, ge=0, le=3600, description="Minimum time between two last-seen updates of one participant [s]."
     )
+    model_dir: Path = Field(
+        PROJECT_ROOT / "models" / "pretrained" / "driving",
+        description="Folder of the driving Q-library (q_network.npz + manifest.json, sha256-checked).",
+    )
+    episode_workers: int = Field(0, ge=0, le=256, description="Simulation worker processes; 0: one per core.")
+    episode_lease_s: float = Field(
+        15.0, ge=1, le=600, description="Lease of a running episode [s]; renewed at a third of it while connected."
+    )
+    fast_road: bool = Field(True, description="Simulate with the exact fast road (False: stock highway-env).")
+    ws_max_message_bytes: int = Field(
+        16 * 1024, ge=256, le=1024 * 1024, description="Largest message a browser may send on the episode socket [B]."
+    )
+    ws_auth_timeout_s: float = Field(10.0, gt=0, le=300, description="Time a new socket has to send its token [s].")
 
     @field_validator("admin_token")
     @classmethod

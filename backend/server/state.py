@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from backend.server.db.engine import Database
 from backend.server.services.studies import ProtocolCache
 from backend.server.settings import Settings
+
+if TYPE_CHECKING:
+    from backend.server.episodes.service import EpisodeService
 
 
 @dataclass(frozen=True)
@@ -17,3 +21,5 @@ class ServerState:
     admin_token: str
     study_slug: str
     """The study registered from the protocol file at start."""
+    episodes: EpisodeService | None = None
+    """Simulation workers and running episodes (started by the app's lifespan)."""

@@ -195,6 +195,11 @@ class Episode(Base):
     attempts: Mapped[int] = mapped_column(Integer, default=0, comment="Times a worker started or resumed it.")
     lease_owner: Mapped[str | None] = mapped_column(String(64), comment="Worker holding the episode (empty: none).")
     lease_expires_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="End of the worker's lease [UTC].")
+    hypotheses_seed: Mapped[int | None] = mapped_column(
+        Integer, comment="Seed of the robot's task hypotheses drawn from the prior (set at first start)."
+    )
+    hypotheses_count: Mapped[int | None] = mapped_column(Integer, comment="Number of task hypotheses N.")
+    model_sha256: Mapped[str | None] = mapped_column(String(64), comment="sha256 of the Q-network weights used.")
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="First start [UTC].")
     completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="End [UTC].")
 

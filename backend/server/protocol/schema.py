@@ -288,6 +288,13 @@ class QueryTimeout(ProtocolModel):
     )
 
 
+class Hypotheses(ProtocolModel):
+    """The robot's hypothesis library: N tasks drawn from the task prior, the same in every condition and episode."""
+
+    count: int = Field(100, ge=2, le=5000, description="Number of task hypotheses N the belief ranges over.")
+    seed: NonNegativeInt = Field(0, description="Seed of the draw from the task prior (stored with each episode).")
+
+
 class Completion(ProtocolModel):
     message: LongText = "Thank you for taking part."
     code: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{1,64}$")] | None = Field(
@@ -322,6 +329,7 @@ class Protocol(ProtocolModel):
     attention_check: AttentionCheck | None = None
     practice: Practice | None = None
     query_timeout: QueryTimeout = QueryTimeout()
+    hypotheses: Hypotheses = Hypotheses()
     completion: Completion = Completion()
 
     @model_validator(mode="after")

@@ -1,0 +1,240 @@
+"""One study episode inside a worker process: the driving env, the online agent and their randomness.
+
+An :class:`EpisodeSim` is a pure function of its :class:`~backend.server.episodes.spec.EpisodeSpec` and the
+answers it is given. Its randomness comes from generators seeded by (scenario seed, stream key, step,
+sub-decision), never from a running stream, so :meth:`EpisodeSim.replay` of the stored decisions rebuilds
+the env *and* the agent exactly (traffic, belief, the pairs already asked at the current state), and checks
+every recomputed decision against the stored one.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from backend.agent import OnlineAgent
+from backend.envs.frames import FrameEncoder
+from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.tasks import default_task, encode_tasks, sample_tasks
+from backend.querying import Decision, RepeatRule, make_discrete_strategy
+from backend.server.episodes.spec import (
+    STEP_FRAMES,
+    DecisionOut,
+    EpisodeSpec,
+    FrameRow,
+    ResumeOut,
+    StepOut,
+    StoredDecision,
+)
+from models.mlp import BoundLibrary, TaskConditionedMLP
+
+_DECISION_STREAM = 0
+_SIDE_STREAM = 1
+
+
+class ReplayMismatchError(RuntimeError):
+    """A stored decision differs from the one the replay recomputes (another model, or corrupted data)."""
+
+
+class StudyHighwayEnv(InterjectHighwayEnv):
+    """The study's env: also records whether the ego car is on the road after each sub-step (for ego_frames)."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        self.on_road: list[bool] = []
+        super().__init__(*args, **kwargs)
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.on_road = []
+        return super().step(action)
+
+    def _after_substep(self) -> None:
+        super()._after_substep()
+        self.on_road.append(bool(self.vehicle.on_road))
+
+
+def hypothesis_library(network: TaskConditionedMLP, seed: int, count: int) -> BoundLibrary:
+    """The robot's library: ``count`` tasks drawn from the task prior with ``seed``, bound to the network."""
+    tasks = sample_tasks(np.random.default_rng(seed), count)
+    return BoundLibrary(network, encode_tasks(tasks))
+
+
+class EpisodeSim:
+    """The env and agent of one episode, stepped by the runner one decision at a time."""
+
+    def __init__(self, spec: EpisodeSpec, network: TaskConditionedMLP) -> None:
+        self.spec = spec
+        self.env = StudyHighwayEnv(
+            config={"duration": spec.duration_s},
+            render_mode="rgb_array" if spec.render else None,
+            fast=spec.fast_road,
+            task=default_task(),
+            conditioned=True,
+        )
+        library = hypothesis_library(network, spec.hypotheses_seed, spec.hypotheses_count)
+        prior = np.asarray(spec.initial_belief, dtype=float) if spec.initial_belief is not None else None
+        self.agent = OnlineAgent(
+            library,
+            make_discrete_strategy(spec.method, spec.parameter),
+            spec.beta,
+            prior=prior,
+            repeat_rule=RepeatRule(spec.repeat_rule),
+        )
+        self.encoder = FrameEncoder()
+        obs, _ = self.env.reset(seed=spec.seed)
+        self.agent.observe(obs)
+        self.step_index = 0
+        self.sub_index = 0
+        self.ended: str | None = None
+        self._open: Decision | None = None
+
+    @property
+    def t_s(self) -> float:
+        return float(self.env.time)
+
+    @property
+    def frame_size(self) -> tuple[int, int]:
+        return int(self.env.config["screen_width"]), int(self.env.config["screen_height"])
+
+    def _rng(self, stream: int) -> np.random.Generator:
+        spec = self.spec
+        return np.random.default_rng([spec.seed, spec.stream_key, self.step_index, self.sub_index, stream])
+
+    # -- decisions ------------------------------------------------------------------------------------------
+
+    def decide(self, previews: bool = True) -> DecisionOut:
+        """Act or ask at the current state; a query carries both options' previews and posteriors."""
+        if self.ended is not None:
+            raise RuntimeError("the episode has ended")
+        belief_before = self.agent.belief.posterior().tolist()
+        decision = self.agent.decide(self._rng(_DECISION_STREAM))
+        if not decision.is_query:
+            self._open = None
+            return self._out(decision, belief_before)
+        self._open = decision
+        a, b = (int(x) for x in decision.pair)
+        left, right = (a, b) if self._rng(_SIDE_STREAM).random() < 0.5 else (b, a)
+        belief_after = {}
+        for chosen in (0, 1):
+            belief = copy.deepcopy(self.agent.belief)
+            belief.update(decision.option_q[:, chosen], decision.option_q[:, 1 - chosen], self.agent.beta)
+            belief_after[(a, b)[chosen]] = belief.posterior().tolist()
+        clips = {}
+        if previews and self.spec.render:
+            clips = {action: self.encoder.encode_all(self.env.preview(action).frames) for action in (a, b)}
+        return self._out(decision, belief_before, left, right, belief_after, clips)
+
+    def _out(self, decision: Decision, belief_before: list[float], *query: object) -> DecisionOut:
+        pair = tuple(int(x) for x in decision.pair) if decision.pair is not None else None
+        return DecisionOut(
+            self.step_index,
+            self.sub_index,
+            self.t_s,
+            decision.kind.value,
+            int(decision.action),
+            pair,  # type: ignore[arg-type]
+            float(decision.value),
+            np.asarray(decision.scores, dtype=float).tolist(),
+            belief_before,
+            *query,  # type: ignore[arg-type]
+        )
+
+    def answer(self, chosen_action: int) -> None:
+        """The person preferred ``chosen_action`` in the open query: Bayes update (Eq. 2), same state."""
+        decision = self._open
+        if decision is None or chosen_action not in decision.pair:
+            raise RuntimeError(f"no open query with action {chosen_action}")
+        self.agent.learn(decision, 0 if chosen_action == decision.pair[0] else 1)
+        self._open = None
+        self.sub_index += 1
+
+    def timeout(self) -> DecisionOut:
+        """Nobody answered the open query: act on the current belief (the decision after it, same state)."""
+        decision = self._open
+        if decision is None:
+            raise RuntimeError("no open query")
+        self._open = None
+        self.sub_index += 1
+        belief = self.agent.belief.posterior().tolist()
+        return DecisionOut(
+            self.step_index,
+            self.sub_index,
+            self.t_s,
+            "act",
+            int(self.agent.act()),
+            None,
+            float(decision.value),
+            np.asarray(decision.scores, dtype=float).tolist(),
+            belief,
+        )
+
+    # -- stepping -------------------------------------------------------------------------------------------
+
+    def execute(self, action: int, frames: bool = True) -> StepOut:
+        """One decision step (15 sub-steps) with ``action``: live frames, ego rows, and the next state."""
+        env = self.env
+        env.capture_frames = frames and self.spec.render
+        obs, _, terminated, truncated, _ = env.step(int(action))
+        encoded = self.encoder.encode_all(env.frames) if env.capture_frames else []
+        rows = [
+            FrameRow(
+                frame_index=self.step_index * STEP_FRAMES + k,
+                t_s=sub.time,
+                x_m=sub.x,
+                y_m=sub.y,
+                vx_m_s=float(sub.speed * np.cos(sub.heading)),
+                vy_m_s=float(sub.speed * np.sin(sub.heading)),
+                heading_rad=sub.heading,
+                speed_m_s=sub.speed,
+                lane_index=sub.lane,
+                action=int(action),
+                crashed=sub.crashed,
+                on_road=on_road,
+            )
+            for k, (sub, on_road) in enumerate(zip(env.substeps, env.on_road, strict=True))
+        ]
+        step = self.step_index
+        self.step_index += 1
+        self.sub_index = 0
+        self._open = None
+        self.ended = "crashed" if terminated else "time_up" if truncated else None
+        if self.ended is None:
+            self.agent.observe(obs)
+        return StepOut(step, int(action), encoded, rows, self.ended)
+
+    def still(self) -> bytes | None:
+        """The current state as one encoded picture."""
+        return self.encoder.encode(self.env.capture_frame()) if self.spec.render else None
+
+    # -- replay ---------------------------------------------------------------------------------------------
+
+    def replay(self, history: list[StoredDecision]) -> ResumeOut:
+        """Redo the stored decisions in order (recomputing and checking each); stop before an open query."""
+        rows: list[FrameRow] = []
+        after_timeout = False
+        for index, stored in enumerate(history):
+            if (stored.step, stored.sub) != (self.step_index, self.sub_index):
+                raise ReplayMismatchError(
+                    f"stored decision {stored.step}.{stored.sub} but the replay stands at "
+                    f"{self.step_index}.{self.sub_index}"
+                )
+            out = self.timeout() if after_timeout else self.decide(previews=False)
+            after_timeout = False
+            if out.kind != stored.kind or (stored.kind == "act" and out.action != stored.action):
+                raise ReplayMismatchError(f"decision {stored.step}.{stored.sub} replays as {out.kind} {out.action}")
+            if stored.kind == "query":
+                if out.pair != stored.pair:
+                    raise ReplayMismatchError(f"query {stored.step}.{stored.sub} replays as pair {out.pair}")
+                if stored.chosen_action is not None:
+                    self.answer(stored.chosen_action)
+                elif stored.timed_out:
+                    after_timeout = True
+                elif index != len(history) - 1:
+                    raise ReplayMismatchError(f"open query {stored.step}.{stored.sub} is not the last decision")
+                else:
+                    self._open = None  # the runner asks again at this very decision
+                continue
+            rows += self.execute(out.action, frames=False).rows
+            if self.ended is not None:
+                break
+        return ResumeOut(self.step_index, self.sub_index, self.t_s, rows, self.still(), self.ended, self.frame_size)
