@@ -1,0 +1,64 @@
+// Small formatting rules of the dashboard, kept apart so they can be tested.
+import type { Schemas } from "../api/client";
+
+export type ExportTable = Schemas["ExportTableName"];
+
+/** Every table the server exports, in the order the dashboard lists them. */
+export const EXPORT_TABLES = [
+  "studies",
+  "participants",
+  "condition_assignments",
+  "survey_answers",
+  "episodes",
+  "ego_frames",
+  "decisions",
+  "queries",
+  "client_events",
+  "entry_links",
+] as const satisfies readonly ExportTable[];
+
+// Fails to compile when the server exports a table this list lacks (regenerate the client, then add it).
+type Missing = Exclude<ExportTable, (typeof EXPORT_TABLES)[number]>;
+const everyTableListed: Missing extends never ? true : never = true;
+void everyTableListed;
+
+/** Where a participant is, in words: "Car block 2, drive 3", "Block 1 survey", "Practice", ... */
+export function describePage(pageId: string): string {
+  const episode = /^block-(\d+)-episode-(\d+)$/.exec(pageId);
+  if (episode) return `Block ${episode[1]}, drive ${episode[2]}`;
+  const survey = /^block-(\d+)-survey$/.exec(pageId);
+  if (survey) return `Block ${survey[1]} survey`;
+  const instructions = /^instructions-(\d+)$/.exec(pageId);
+  if (instructions) return `Instructions ${instructions[1]}`;
+  const names: Record<string, string> = {
+    consent: "Consent",
+    "pre-survey": "Pre-survey",
+    practice: "Practice drive",
+    "final-survey": "Final survey",
+    complete: "Debrief (done)",
+  };
+  return names[pageId] ?? pageId;
+}
+
+/** "3 active, 1 completed" from counts by status (zeros left out). */
+export function countsText(counts: Record<string, number>): string {
+  const parts = Object.entries(counts)
+    .filter(([, count]) => count > 0)
+    .map(([status, count]) => `${count} ${status}`);
+  return parts.length > 0 ? parts.join(", ") : "none";
+}
+
+export function timeText(iso: string | null | undefined): string {
+  if (!iso) return "—";
+  const date = new Date(iso);
+  return Number.isNaN(date.getTime()) ? iso : date.toLocaleString();
+}
+
+export function numberText(value: number | null | undefined, digits = 2): string {
+  return value === null || value === undefined ? "—" : value.toFixed(digits);
+}
+
+/** Participants seen within ``window_ms`` who are still active: the live sessions. */
+export function isLive(participant: { status: string; last_seen_at: string }, now: number, window_ms = 120_000): boolean {
+  return participant.status === "active" && now - new Date(participant.last_seen_at).getTime() <= window_ms;
+}
