@@ -193,6 +193,20 @@ def calibrate(
         typer.echo(f"wrote {protocol}")
 
 
+@app.command("report")
+def report(
+    db: Annotated[str, typer.Option(help="Study database URL, or an export zip or folder.")],
+    out: Annotated[Path, typer.Option(help="Folder for Table I, the tests, the plots and report.html.")],
+    study: Annotated[str | None, typer.Option(help="Study slug (needed when the source holds several).")] = None,
+) -> None:
+    """Table I (Markdown, LaTeX, CSV), the Wilcoxon tests, plots and an HTML report from a study's data."""
+    from analysis.report import write_report
+
+    result = write_report(db, out, study)
+    typer.echo((out / "table1.md").read_text())
+    typer.echo(f"wrote {len(result.files)} files to {out}")
+
+
 @app.command("bench")
 def bench(
     name: Annotated[str | None, typer.Argument(help="One benchmark to run (default: all).")] = None,

@@ -1,0 +1,137 @@
+"""The paper's user-study measures (Sec. IV-B, Table I), per participant x condition, as tidy tables.
+
+Every measure uses the participant's non-practice, completed episodes of that condition:
+
+- ``speed_non_adherence_percent``: ``100 * |mean speed - preferred speed| / preferred speed``, the mean over
+  every simulation frame (15 Hz) of those episodes; only participants whose stated priority is speed.
+- ``lane_adherence``: fraction of simulation frames in the preferred lane (fraction of simulated time); only
+  participants whose stated priority is lane.
+- ``queries``: questions shown per episode (mean over the episodes).
+- ``repetitive``: per episode, the number of decision steps at which the robot asked the same unordered pair
+  as at the previous decision step (mean over the episodes). Every query decision counts, also one whose
+  answer the robot reused without showing it (repeat rule ``reuse``), since the robot did ask it.
+- the five Likert items of the block survey (1..7), under their protocol item ids;
+- ``crash_rate``: fraction of episodes in which the ego car collided.
+
+Result: a long DataFrame with columns ``participant, condition, metric, value, protocol_sha256``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from analysis.data import StudyData
+
+LIKERT_ITEMS = ("important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well")
+METRIC_COLUMNS = ("participant", "condition", "metric", "value", "protocol_sha256")
+
+
+def stated_preferences(data: StudyData) -> pd.DataFrame:
+    """One row per participant who answered the pre-survey: preferred lane, speed [m/s], priority, gender."""
+    answers = data["survey_answers"]
+    pre = answers[answers["survey"] == "pre"]
+    wide = pre.pivot_table(index="participant_id", columns="item_id", values="value_text", aggfunc="first")
+    speeds = pre[pre["item_id"] == "preferred_speed_m_s"].set_index("participant_id")["value_number"]
+    frame = pd.DataFrame(index=wide.index)
+    frame["preferred_lane"] = pd.to_numeric(wide.get("preferred_lane"), errors="coerce")
+    frame["preferred_speed_m_s"] = speeds.reindex(frame.index)
+    frame["priority"] = wide.get("priority")
+    frame["gender"] = wide.get("gender")
+    public = data["participants"].set_index("id")["public_id"]
+    frame.insert(0, "participant", public.reindex(frame.index).to_numpy())
+    return frame.reset_index(names="participant_id")
+
+
+def study_episodes(data: StudyData) -> pd.DataFrame:
+    """Completed, non-practice episodes with their participant (public id) and condition."""
+    episodes = data["episodes"]
+    chosen = episodes[(~episodes["is_practice"].astype(bool)) & (episodes["status"] == "completed")]
+    public = data["participants"].set_index("id")["public_id"]
+    chosen = chosen.assign(participant=public.reindex(chosen["participant_id"]).to_numpy())
+    columns = ["id", "participant_id", "participant", "condition_id", "block_index", "episode_index", "duration_s"]
+    return chosen[columns].rename(columns={"id": "episode_id", "condition_id": "condition"})
+
+
+def repetitive_count(query_decisions: pd.DataFrame) -> int:
+    """Decision steps whose first asked pair equals the previous decision step's last asked pair.
+
+    :param query_decisions: one episode's query decisions with ``step_index, sub_index, query_a, query_b``.
+    """
+    if query_decisions.empty:
+        return 0
+    ordered = query_decisions.sort_values(["step_index", "sub_index"], kind="stable")
+    pairs = [frozenset((int(a), int(b))) for a, b in zip(ordered["query_a"], ordered["query_b"], strict=True)]
+    steps = ordered["step_index"].to_numpy()
+    firsts, lasts = {}, {}
+    for step, pair in zip(steps, pairs, strict=True):
+        firsts.setdefault(int(step), pair)
+        lasts[int(step)] = pair
+    return sum(1 for step, pair in firsts.items() if lasts.get(step - 1) == pair)
+
+
+def _per_episode(data: StudyData, episodes: pd.DataFrame) -> pd.DataFrame:
+    """Per episode: shown queries, repetitive count, crash flag."""
+    queries = data["queries"]
+    shown = queries.groupby("episode_id").size()
+    decisions = data["decisions"]
+    asked = decisions[decisions["kind"] == "query"]
+    repetitive = asked.groupby("episode_id").apply(repetitive_count, include_groups=False)
+    frames = data["ego_frames"]
+    crashed = frames.groupby("episode_id")["crashed"].any()
+    ids = episodes["episode_id"]
+    return episodes.assign(
+        queries=shown.reindex(ids).fillna(0).to_numpy(dtype=float),
+        repetitive=repetitive.reindex(ids).fillna(0).to_numpy(dtype=float),
+        crashed=crashed.reindex(ids).fillna(False).to_numpy(dtype=float),
+    )
+
+
+def participant_metrics(data: StudyData) -> pd.DataFrame:
+    """Every measure of the module docstring for every participant x condition (long form)."""
+    episodes = study_episodes(data)
+    per_episode = _per_episode(data, episodes)
+    rows: list[tuple[str, str, str, float]] = []
+    grouped = per_episode.groupby(["participant", "condition"], sort=True)
+    for (participant, condition), group in grouped:
+        rows.append((participant, condition, "queries", float(group["queries"].mean())))
+        rows.append((participant, condition, "repetitive", float(group["repetitive"].mean())))
+        rows.append((participant, condition, "crash_rate", float(group["crashed"].mean())))
+    rows += _adherence_rows(data, episodes)
+    rows += _likert_rows(data)
+    frame = pd.DataFrame(rows, columns=["participant", "condition", "metric", "value"])
+    frame["protocol_sha256"] = data.protocol_sha256
+    return frame.sort_values(["metric", "condition", "participant"], kind="stable").reset_index(drop=True)
+
+
+def _adherence_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
+    preferences = stated_preferences(data).set_index("participant")
+    frames = data["ego_frames"].merge(episodes[["episode_id", "participant", "condition"]], on="episode_id")
+    rows = []
+    for (participant, condition), group in frames.groupby(["participant", "condition"], sort=True):
+        if participant not in preferences.index:
+            continue
+        stated = preferences.loc[participant]
+        if stated["priority"] == "speed" and np.isfinite(stated["preferred_speed_m_s"]):
+            preferred = float(stated["preferred_speed_m_s"])
+            mean_speed = float(group["speed_m_s"].mean())
+            rows.append(
+                (participant, condition, "speed_non_adherence_percent", 100.0 * abs(mean_speed - preferred) / preferred)
+            )
+        if stated["priority"] == "lane" and np.isfinite(stated["preferred_lane"]):
+            in_lane = group["lane_index"].to_numpy() == int(stated["preferred_lane"])
+            rows.append((participant, condition, "lane_adherence", float(in_lane.mean())))
+    return rows
+
+
+def _likert_rows(data: StudyData) -> list[tuple[str, str, str, float]]:
+    answers = data["survey_answers"]
+    block = answers[(answers["survey"] == "block") & answers["item_id"].isin(LIKERT_ITEMS)]
+    assignments = data["condition_assignments"][["participant_id", "block_index", "condition_id"]]
+    merged = block.merge(assignments, on=["participant_id", "block_index"], how="inner")
+    public = data["participants"].set_index("id")["public_id"]
+    merged = merged.assign(participant=public.reindex(merged["participant_id"]).to_numpy())
+    return [
+        (row.participant, row.condition_id, row.item_id, float(row.value_number))
+        for row in merged.itertuples(index=False)
+    ]

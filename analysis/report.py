@@ -1,0 +1,163 @@
+"""``interject report``: Table I (Markdown, LaTeX, CSV), the tests behind it, plots and an HTML page.
+
+Everything is a pure function of the study data, written with fixed number formats, so running the report
+again on the same database regenerates the same files byte for byte.
+"""
+
+from __future__ import annotations
+
+import html
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from analysis.data import StudyData, load_study
+from analysis.metrics import participant_metrics, study_episodes
+from analysis.table1 import TABLE1_COLUMNS, Table1, build_table1, to_csv, to_latex, to_markdown
+
+METHOD_LABELS = {"evoi": "Ours", "uncertainty": "Uncertainty", "random": "Random"}
+METHOD_ORDER = ("evoi", "uncertainty", "random")
+
+
+@dataclass(frozen=True)
+class Report:
+    """What the report wrote: the table and the files."""
+
+    table: Table1
+    files: list[Path]
+
+
+def condition_labels(data: StudyData) -> tuple[list[str], dict[str, str]]:
+    """Conditions ordered Ours, Uncertainty, Random (then by id), labelled by method."""
+    assignments = data["condition_assignments"][["condition_id", "method"]].drop_duplicates()
+    methods = dict(zip(assignments["condition_id"], assignments["method"], strict=True))
+    rank = {m: k for k, m in enumerate(METHOD_ORDER)}
+    order = sorted(methods, key=lambda c: (rank.get(methods[c], len(rank)), c))
+    counts = pd.Series([methods[c] for c in order]).value_counts()
+    labels = {c: METHOD_LABELS.get(methods[c], methods[c]) if counts[methods[c]] == 1 else c for c in order}
+    return order, labels
+
+
+def _plot_metrics(table: Table1, labels: dict[str, str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    columns = [c for c in TABLE1_COLUMNS if c.metric in set(table.summary["metric"])]
+    ncols = 5
+    nrows = int(np.ceil(len(columns) / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.0 * ncols, 2.6 * nrows), dpi=120, squeeze=False)
+    for ax, column in zip(axes.flat, columns, strict=False):
+        rows = table.summary[table.summary["metric"] == column.metric].set_index("condition").loc[table.conditions]
+        colors = ["tab:blue" if best else "tab:gray" for best in rows["best"]]
+        ax.bar(range(len(rows)), rows["mean"], yerr=rows["se"], color=colors, capsize=3)
+        ax.set_xticks(range(len(rows)), [labels[c] for c in table.conditions], fontsize=8)
+        ax.set_title(column.header, fontsize=9)
+    for ax in list(axes.flat)[len(columns) :]:
+        ax.axis("off")
+    fig.suptitle("Mean ± SE per condition (blue: best up to significance)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, metadata={"Software": None})
+    plt.close(fig)
+
+
+def _plot_query_times(data: StudyData, labels: dict[str, str], order: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes = study_episodes(data)
+    decisions = data["decisions"]
+    shown = data["queries"][["decision_id"]].merge(decisions, left_on="decision_id", right_on="id")
+    shown = shown.merge(episodes[["episode_id", "condition"]], on="episode_id")
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
+    bins = np.arange(0, max(float(episodes["duration_s"].max()) if len(episodes) else 1.0, 1.0) + 2, 2)
+    n_episodes = episodes.groupby("condition").size()
+    for condition in order:
+        times = shown.loc[shown["condition"] == condition, "t_s"].to_numpy()
+        counts, edges = np.histogram(times, bins=bins)
+        per_episode = counts / max(int(n_episodes.get(condition, 0)), 1)
+        ax.step(edges[:-1], per_episode, where="post", label=labels[condition])
+    ax.set_xlabel("simulated time in the episode [s]")
+    ax.set_ylabel("questions per episode (2 s bins)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, metadata={"Software": None})
+    plt.close(fig)
+
+
+def _plot_response_times(data: StudyData, labels: dict[str, str], order: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    episodes = study_episodes(data)
+    answered = data["queries"].merge(episodes[["episode_id", "condition"]], on="episode_id")
+    answered = answered[answered["response_time_ms"].notna()]
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
+    values = [answered.loc[answered["condition"] == c, "response_time_ms"].to_numpy() / 1000 for c in order]
+    ax.boxplot(values, tick_labels=[labels[c] for c in order], showfliers=True)
+    ax.set_ylabel("time to answer [s]")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, metadata={"Software": None})
+    plt.close(fig)
+
+
+def _html(data: StudyData, table: Table1, labels: dict[str, str], markdown: str) -> str:
+    summary_rows = table.summary.assign(condition=table.summary["condition"].map(labels))
+    tests = table.tests.copy()
+    if not tests.empty:
+        tests["condition_a"] = tests["condition_a"].map(labels)
+        tests["condition_b"] = tests["condition_b"].map(labels)
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>Interject report: {html.escape(data.slug)}</title>
+<style>body{{font-family:system-ui,sans-serif;max-width:70rem;margin:2rem auto;padding:0 1rem;color:#111}}
+table{{border-collapse:collapse;margin:1rem 0}}td,th{{border:1px solid #bbb;padding:.25rem .5rem;text-align:right}}
+th{{background:#eee}}img{{max-width:100%}}code{{background:#f3f3f3}}</style></head><body>
+<h1>Study <code>{html.escape(data.slug)}</code></h1>
+<p>Protocol sha256 <code>{html.escape(data.protocol_sha256)}</code>. Mean ± standard error over participants;
+bold: best up to significance (paired Wilcoxon signed-rank, Holm-adjusted within each measure, p &lt; 0.05).</p>
+<h2>Table I</h2>
+<pre>{html.escape(markdown)}</pre>
+{summary_rows.to_html(index=False, float_format=lambda v: f"{v:.4f}")}
+<h2>Pairwise tests</h2>
+{tests.to_html(index=False, float_format=lambda v: f"{v:.4g}") if not tests.empty else "<p>No tests.</p>"}
+<h2>Measures by condition</h2><img src="metrics.png" alt="Mean and standard error of every measure per condition">
+<h2>Questions over time within an episode</h2><img src="queries_over_time.png" alt="Questions per episode over time">
+<h2>Time to answer</h2><img src="response_times.png" alt="Response times per condition">
+</body></html>
+"""
+
+
+def write_report(source: str | Path, out: Path, slug: str | None = None) -> Report:
+    """Compute everything from ``source`` (database URL or export) and write it under ``out``."""
+    data = load_study(source, slug)
+    order, labels = condition_labels(data)
+    metrics = participant_metrics(data)
+    table = build_table1(metrics, order)
+    out.mkdir(parents=True, exist_ok=True)
+    markdown = to_markdown(table, labels)
+    files = {
+        "table1.md": markdown,
+        "table1.tex": to_latex(table, labels),
+        "table1.csv": to_csv(table),
+        "tests.csv": table.tests.to_csv(index=False, float_format="%.6g"),
+        "metrics.csv": metrics.to_csv(index=False, float_format="%.6f"),
+    }
+    written = []
+    for name, text in files.items():
+        (out / name).write_text(text)
+        written.append(out / name)
+    _plot_metrics(table, labels, out / "metrics.png")
+    _plot_query_times(data, labels, order, out / "queries_over_time.png")
+    _plot_response_times(data, labels, order, out / "response_times.png")
+    (out / "report.html").write_text(_html(data, table, labels, markdown))
+    written += [out / n for n in ("metrics.png", "queries_over_time.png", "response_times.png", "report.html")]
+    return Report(table, written)

@@ -1,0 +1,84 @@
+"""Table I and the report from a hand-built database: values, bold marks, formats, byte-stable output."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.data import load_study
+from analysis.metrics import participant_metrics
+from analysis.report import write_report
+from analysis.table1 import build_table1, to_latex, to_markdown
+from tests.analysis.factories import EpisodeSpec, ParticipantSpec, build_database
+
+ORDER = ["ours", "uncertainty", "random"]
+
+
+def people(n: int = 8) -> list[ParticipantSpec]:
+    rng = np.random.default_rng(5)
+    out = []
+    for k in range(n):
+        likert = {
+            "ours": {"drove_well": 6, "important_points": int(rng.integers(5, 8))},
+            "uncertainty": {"drove_well": 3, "important_points": int(rng.integers(1, 4))},
+            "random": {"drove_well": 3 + k % 2, "important_points": int(rng.integers(1, 4))},
+        }
+        episodes = [
+            EpisodeSpec("ours", 0, frames=[(3, 25.0, False)] * 3, query_decisions=[(0, 0, 0, 1, True)]),
+            EpisodeSpec(
+                "uncertainty",
+                1,
+                frames=[(2, 20.0 + k % 3, False)] * 3,
+                query_decisions=[(s, 0, 0, 1, True) for s in range(4 + k % 2)],
+            ),
+            EpisodeSpec("random", 2, frames=[(1, 29.0, False)] * 3, query_decisions=[(1, 0, 2, 3, True)]),
+        ]
+        out.append(ParticipantSpec(f"p{k}", "speed", 3, 25.0, ORDER, likert, episodes))
+    return out
+
+
+@pytest.fixture
+def url(tmp_path):
+    return build_database(tmp_path / "study.sqlite3", people())
+
+
+def test_table1_means_and_best_up_to_significance(url):
+    metrics = participant_metrics(load_study(url))
+    table = build_table1(metrics, ORDER)
+    cells = table.summary.set_index(["condition", "metric"])
+    assert cells.loc[("ours", "drove_well"), "mean"] == 6.0
+    assert cells.loc[("random", "drove_well"), "mean"] == 3.5
+    assert cells.loc[("random", "drove_well"), "se"] == pytest.approx(np.std([3, 4] * 4, ddof=1) / np.sqrt(8))
+    assert cells.loc[("ours", "drove_well"), "best"]
+    assert not cells.loc[("uncertainty", "drove_well"), "best"]  # 8 of 8 lower: p = 0.0078, Holm keeps < 0.05
+    assert cells.loc[("ours", "speed_non_adherence_percent"), "mean"] == 0.0
+    assert cells.loc[("ours", "speed_non_adherence_percent"), "best"]  # lower is better
+    assert cells.loc[("uncertainty", "repetitive"), "mean"] == pytest.approx(np.mean([3, 4] * 4))
+    markdown = to_markdown(table, {"ours": "Ours", "uncertainty": "Uncertainty", "random": "Random"})
+    assert markdown.splitlines()[0].startswith("| Method | Important points")
+    assert "**6.00 ± 0.00**" in markdown
+    latex = to_latex(table)
+    assert "\\toprule" in latex and "\\textbf{6.00 $\\pm$ 0.00}" in latex
+
+
+def test_report_writes_every_file_and_regenerates_byte_for_byte(url, tmp_path):
+    first = write_report(url, tmp_path / "a")
+    write_report(url, tmp_path / "b")
+    names = sorted(p.name for p in first.files)
+    assert names == sorted(
+        [
+            "table1.md",
+            "table1.tex",
+            "table1.csv",
+            "tests.csv",
+            "metrics.csv",
+            "metrics.png",
+            "queries_over_time.png",
+            "response_times.png",
+            "report.html",
+        ]
+    )
+    for name in names:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    assert "Ours" in (tmp_path / "a" / "table1.md").read_text()
+    assert "ab" * 32 in (tmp_path / "a" / "report.html").read_text()
