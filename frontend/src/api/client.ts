@@ -99,8 +99,8 @@ export interface ApiOptions {
   baseUrl: string;
   /** The bearer token to send now (read on every request, so a new token applies at once). */
   token: () => string | null;
-  /** Transport; the browser's fetch by default (tests pass their own). */
-  fetch?: typeof globalThis.fetch;
+  /** Transport (openapi-fetch hands it a Request); the browser's fetch by default, tests pass their own. */
+  fetch?: (request: Request) => Promise<Response>;
 }
 
 export function createApi(options: ApiOptions): Api {

@@ -118,7 +118,7 @@ export class ParticipantFlow {
     );
     heading.id = "page-heading";
     heading.focus({ preventScroll: true });
-    window.scrollTo?.(0, 0);
+    document.documentElement.scrollTop = 0;
     this.shownAt = performance.now();
   }
 
