@@ -67,6 +67,14 @@ SMALL_STUDY = textwrap.dedent(
 )
 
 
+@pytest.fixture(scope="session")
+def dev_model_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A development Q-library artifact (seeded random weights, tests only) for servers that run episodes."""
+    from tests.server.devmodel import export_development_network
+
+    return export_development_network(tmp_path_factory.mktemp("dev-model"))
+
+
 @pytest.fixture
 def small_protocol() -> LoadedProtocol:
     return parse_protocol(SMALL_STUDY, source="small.yaml")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,23 +41,30 @@ def stream_path(episode_id: str) -> str:
     return f"/api/v1/participant/episodes/{episode_id}/stream"
 
 
-def open_stream(ws_url: str, episode_id: str, token: str) -> ClientConnection:
-    ws = connect(ws_url + stream_path(episode_id), max_size=2**22, open_timeout=30)
-    ws.send(json.dumps({"type": "auth", "token": token}))
-    return ws
+@contextmanager
+def open_stream(ws_url: str, episode_id: str, token: str | None) -> Iterator[ClientConnection]:
+    """A connection to the episode's stream, authenticated with ``token`` (None: nothing sent yet)."""
+    with connect(ws_url + stream_path(episode_id), max_size=2**22, open_timeout=30) as ws:
+        if token is not None:
+            ws.send(json.dumps({"type": "auth", "token": token}))
+        yield ws
 
 
 def drive(
     ws_url: str,
     episode_id: str,
     token: str,
-    choose: Callable[[dict[str, Any]], str] = lower_action,
+    choose: Callable[[dict[str, Any]], str | None] = lower_action,
     *,
     stop_after_answers: int | None = None,
     stop_after_steps: int | None = None,
+    on_live_frame: Callable[[int, int], None] | None = None,
     timeout_s: float = 120,
 ) -> Drive:
-    """Drive until the episode ends (or the stop condition: then the socket is just dropped)."""
+    """Drive until the episode ends or the socket closes (or a stop condition: then the socket is just closed).
+
+    ``choose`` picks a side for each query (None: never answer it).
+    """
     result = Drive()
     deadline = time.monotonic() + timeout_s
     query: dict[str, Any] | None = None
@@ -69,6 +77,8 @@ def drive(
                     if header.kind is FrameKind.LIVE:
                         result.live_frames.append((header.step, header.index))
                         result.frame_times.append(time.monotonic())
+                        if on_live_frame is not None:
+                            on_live_frame(header.step, header.index)
                         if stop_after_steps is not None and header.step >= stop_after_steps and header.index == 14:
                             return result
                     elif header.kind in (FrameKind.PREVIEW_LEFT, FrameKind.PREVIEW_RIGHT):
@@ -112,12 +122,15 @@ def _previews_complete(result: Drive, query: dict[str, Any]) -> bool:
     )
 
 
-def _answer(ws: ClientConnection, result: Drive, query: dict[str, Any], choose: Callable[[dict], str]) -> None:
+def _answer(ws: ClientConnection, result: Drive, query: dict[str, Any], choose: Callable[[dict], str | None]) -> None:
+    side = choose(query)
+    if side is None:
+        return
     shown = time.time() * 1000
     answer = {
         "type": "answer",
         "query_id": query["query_id"],
-        "side": choose(query),
+        "side": side,
         "shown_at_ms": shown,
         "answered_at_ms": shown + 250.0,
     }

@@ -7,16 +7,10 @@ answer sent is stored exactly once. Bad requests get a clear 4xx and leave the s
 from __future__ import annotations
 
 import json
-import os
 import random
-import socket
-import subprocess
-import sys
-import time
 from collections import Counter
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
@@ -26,62 +20,23 @@ from sqlalchemy import select
 from backend.server.db.engine import Database
 from backend.server.db.models import ClientEvent, Participant, SurveyAnswer
 from backend.server.protocol import LoadedProtocol
-from backend.server.settings import PROJECT_ROOT
-from tests.server.conftest import ADMIN_TOKEN, SMALL_STUDY, admin_headers, bearer
+from tests.server.conftest import SMALL_STUDY, admin_headers, bearer
+from tests.server.live import LiveServer
 from tests.server.walk import episode_finisher, walk_participant
 
 pytestmark = pytest.mark.slow
 
 
-@dataclass
-class LiveServer:
-    url: str
-    database: Database
-    log: Path
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 @pytest.fixture
-def live(tmp_path: Path, database_url: str) -> Iterator[LiveServer]:
+def live(tmp_path: Path, database_url: str, dev_model_dir: Path) -> Iterator[LiveServer]:
     protocol_file = tmp_path / "small.yaml"
     protocol_file.write_text(SMALL_STUDY, encoding="utf-8")
-    port = _free_port()
-    log = tmp_path / "server.log"
-    env = {**os.environ, "INTERJECT_VAR_DIR": str(tmp_path / "var"), "INTERJECT_ADMIN_TOKEN": ADMIN_TOKEN}
-    command = [sys.executable, "-m", "backend.cli", "serve", "--protocol", str(protocol_file), "--db", database_url]
-    with log.open("wb") as output:
-        process = subprocess.Popen(
-            [*command, "--port", str(port)], cwd=PROJECT_ROOT, env=env, stdout=output, stderr=subprocess.STDOUT
-        )
-    url = f"http://127.0.0.1:{port}"
+    server = LiveServer(protocol_file, database_url, tmp_path / "var", dev_model_dir, tmp_path / "server.log")
+    server.start()
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            if process.poll() is not None:
-                pytest.fail(f"server exited with {process.returncode}:\n{log.read_text()}")
-            try:
-                if httpx.get(f"{url}/api/v1/health", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"server did not answer within 60 s:\n{log.read_text()}")
-            time.sleep(0.2)
-        database = Database(database_url)
-        yield LiveServer(url, database, log)
-        database.dispose()
+        yield server
     finally:
-        process.terminate()
-        try:
-            process.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+        server.stop()
 
 
 def _stored_answers(database: Database) -> Counter[tuple[str, str, str, float | str | None]]:

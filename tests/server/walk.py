@@ -1,7 +1,8 @@
 """A scripted participant: goes through every page of their plan over HTTP, as a browser would.
 
-Episodes are ended through :func:`backend.server.services.episodes.finish_episode`, the seam the episode
-workers use, with the test's own connection to the server's database.
+Episodes are ended by the ``finish(episode_id, token)`` seam: :func:`episode_finisher` calls
+:func:`backend.server.services.episodes.finish_episode` (the episode runner's hook) with the test's own
+connection to the database; :func:`socket_finisher` drives the episode over the real WebSocket.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from backend.server.db.models import Episode
 from backend.server.protocol import ATTENTION_CHECK_ITEM_ID, Protocol
 from backend.server.services.episodes import finish_episode
 from backend.server.services.studies import ProtocolCache
+from tests.server.stream_client import Drive, drive
 
 
 @dataclass
@@ -52,14 +54,30 @@ def answer_items(items: list[dict[str, Any]], rng: random.Random, attention: int
     return answers
 
 
-def episode_finisher(database: Database) -> Callable[[str], None]:
-    """End an episode by public id as an episode worker would."""
+Finisher = Callable[[str, str], None]
+
+
+def episode_finisher(database: Database) -> Callable[..., None]:
+    """End an episode by public id as the episode runner would, without driving it."""
     cache = ProtocolCache()
 
-    def finish(episode_id: str) -> None:
+    def finish(episode_id: str, token: str | None = None) -> None:
         with database.session(write=True) as session:
             episode = session.scalars(select(Episode).where(Episode.public_id == episode_id)).one()
             finish_episode(session, cache, episode, utcnow())
+
+    return finish
+
+
+def socket_finisher(ws_url: str, drives: list[Drive] | None = None) -> Finisher:
+    """Drive each episode to its end over the episode WebSocket (answering with :func:`lower_action`)."""
+
+    def finish(episode_id: str, token: str) -> None:
+        result = drive(ws_url, episode_id, token)
+        if result.end is None:
+            raise AssertionError(f"episode {episode_id} closed {result.close_code}: {result.close_reason}")
+        if drives is not None:
+            drives.append(result)
 
     return finish
 
@@ -68,7 +86,7 @@ def walk_participant(
     client: httpx.Client,
     slug: str,
     entry: dict[str, Any],
-    finish: Callable[[str], None],
+    finish: Finisher,
     protocol: Protocol,
     rng: random.Random,
     *,
@@ -106,7 +124,7 @@ def walk_participant(
             episode = client.get(f"/api/v1/participant/episodes/{page['episode_id']}", headers=headers)
             episode.raise_for_status()
             walk.bodies.append(episode.json())
-            finish(page["episode_id"])
+            finish(page["episode_id"], walk.token)
             response = client.get("/api/v1/participant/state", headers=headers)
         response.raise_for_status()
         state = response.json()

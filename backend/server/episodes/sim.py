@@ -211,15 +211,15 @@ class EpisodeSim:
     def replay(self, history: list[StoredDecision]) -> ResumeOut:
         """Redo the stored decisions in order (recomputing and checking each); stop before an open query."""
         rows: list[FrameRow] = []
-        after_timeout = False
+        forced: DecisionOut | None = None
         for index, stored in enumerate(history):
             if (stored.step, stored.sub) != (self.step_index, self.sub_index):
                 raise ReplayMismatchError(
                     f"stored decision {stored.step}.{stored.sub} but the replay stands at "
                     f"{self.step_index}.{self.sub_index}"
                 )
-            out = self.timeout() if after_timeout else self.decide(previews=False)
-            after_timeout = False
+            out = forced if forced is not None else self.decide(previews=False)
+            forced = None
             if out.kind != stored.kind or (stored.kind == "act" and out.action != stored.action):
                 raise ReplayMismatchError(f"decision {stored.step}.{stored.sub} replays as {out.kind} {out.action}")
             if stored.kind == "query":
@@ -228,7 +228,7 @@ class EpisodeSim:
                 if stored.chosen_action is not None:
                     self.answer(stored.chosen_action)
                 elif stored.timed_out:
-                    after_timeout = True
+                    forced = self.timeout()
                 elif index != len(history) - 1:
                     raise ReplayMismatchError(f"open query {stored.step}.{stored.sub} is not the last decision")
                 else:
