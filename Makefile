@@ -4,8 +4,13 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 BENCH ?=
+# The browser app (frontend/): rebuilt into frontend/dist only when a source changed (the stamp lives in dist).
+FRONTEND_STAMP := frontend/dist/.built
+NODE_STAMP := frontend/node_modules/.installed
+FRONTEND_SOURCES := $(shell find frontend/src frontend/scripts -type f) frontend/index.html \
+	frontend/package.json frontend/tsconfig.json frontend/vite.config.ts
 
-.PHONY: setup run test test-expensive bench lint format clean
+.PHONY: setup frontend run test test-expensive bench lint format clean
 
 setup: $(STAMP)
 
@@ -15,10 +20,21 @@ $(STAMP): pyproject.toml requirements.lock
 	$(PY) -m pip install --quiet -c requirements.lock -e ".[dev]"
 	touch $(STAMP)
 
-run: setup
+frontend: $(FRONTEND_STAMP)
+
+$(NODE_STAMP): frontend/package.json frontend/package-lock.json
+	cd frontend && npm ci --no-audit --no-fund
+	touch $(NODE_STAMP)
+
+$(FRONTEND_STAMP): $(NODE_STAMP) $(FRONTEND_SOURCES)
+	cd frontend && npm run build
+	touch $(FRONTEND_STAMP)
+
+run: setup frontend
 	$(VENV)/bin/interject demo gridworld
 
-test: setup
+test: setup frontend
+	cd frontend && npm test
 	$(VENV)/bin/pytest
 
 test-expensive: setup
@@ -27,13 +43,14 @@ test-expensive: setup
 bench: setup
 	$(VENV)/bin/interject bench $(BENCH)
 
-lint: setup
+lint: setup $(NODE_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	cd frontend && npm run lint
 
 format: setup
 	$(VENV)/bin/ruff format .
 	$(VENV)/bin/ruff check --fix .
 
 clean:
-	rm -rf $(VENV) var .pytest_cache .ruff_cache
+	rm -rf $(VENV) var .pytest_cache .ruff_cache frontend/dist frontend/node_modules

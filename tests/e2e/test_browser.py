@@ -1,0 +1,232 @@
+"""The browser side end to end: a participant goes through the demo protocol in Chromium, then the
+researcher dashboard shows it and hands out the exports.
+
+The drive itself is not in this build (the live drive view comes with the episode WebSocket), so each
+drive is ended through ``services.episodes.finish_episode``, the hook docs/server.md gives episode
+workers (the server tests' walker uses it the same way); the episode page notices the end on its own.
+Everything else is real: the server process, its SQLite database, the built frontend, the browser.
+"""
+
+from __future__ import annotations
+
+import re
+import zipfile
+from pathlib import Path
+
+import pytest
+from playwright.sync_api import Browser, Page, expect
+from sqlalchemy import select
+
+from backend.server.db.models import Participant, SurveyAnswer
+from tests.e2e.conftest import ADMIN_TOKEN, VIEWPORT, LiveServer
+from tests.server.walk import episode_finisher
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
+PROLIFIC = "PROLIFIC_PID=e2e-participant-1&STUDY_ID=e2e-study&SESSION_ID=e2e-session-1"
+LIKERT_ITEMS = ["important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well"]
+
+
+def _heading(page: Page, text: str | re.Pattern[str]) -> None:
+    expect(page.get_by_role("heading", level=1)).to_have_text(text)
+
+
+def _step(page: Page, number: int, total: int) -> None:
+    expect(page.locator(".progress-label")).to_have_text(f"Step {number} of {total}")
+
+
+def _stored_answers(server: LiveServer, external_id: str) -> dict[tuple[str, str], float | str | None]:
+    assert server.database is not None
+    with server.database.session() as session:
+        rows = session.execute(
+            select(SurveyAnswer.page_id, SurveyAnswer.item_id, SurveyAnswer.value_number, SurveyAnswer.value_text)
+            .join(Participant, Participant.id == SurveyAnswer.participant_id)
+            .where(Participant.external_id == external_id)
+        ).all()
+    return {(page, item): number if number is not None else text for page, item, number, text in rows}
+
+
+def _drive(page: Page, finish, screenshots: Path | None) -> None:
+    """An episode page: Start, the countdown renders, the drive-view boundary mounts, the drive ends."""
+    expect(page.locator(".episode-facts")).to_contain_text("20 seconds")
+    page.get_by_role("button", name="Start the drive").click()
+    countdown = page.get_by_role("timer")
+    expect(countdown).to_be_visible()
+    expect(countdown.locator(".countdown-number")).to_have_text(re.compile(r"^[1-3]$"))
+    if screenshots is not None:
+        page.screenshot(path=screenshots / "participant-04-countdown.png")
+    expect(page.locator(".drive-status")).to_contain_text("moves on by itself", timeout=10_000)
+    episode_id = page.locator(".episode").get_attribute("data-episode")
+    assert episode_id is not None
+    assert re.fullmatch(r"[0-9a-f]{24}", episode_id)
+    finish(episode_id)
+
+
+def _rate_block(page: Page, label: str, points: list[int]) -> None:
+    _heading(page, f"About this car: {label}")
+    for item, point in zip(LIKERT_ITEMS, points, strict=True):
+        page.locator(f'[data-item="{item}"]').get_by_text(
+            [
+                "Strongly disagree",
+                "Disagree",
+                "Somewhat disagree",
+                "Neither agree nor disagree",
+                "Somewhat agree",
+                "Agree",
+                "Strongly agree",
+            ][point - 1],
+            exact=True,
+        ).click()
+    page.get_by_role("button", name="Continue").click()
+
+
+def test_participant_completes_the_demo_protocol(live_server: LiveServer, browser: Browser, screenshots: Path):
+    finish = episode_finisher(live_server.database)
+    context = browser.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+
+    # Entry from a Prolific link; consent by keyboard, with a visible focus ring.
+    page.goto(f"{live_server.url}/s/demo?{PROLIFIC}")
+    _heading(page, "Consent")
+    _step(page, 1, 10)
+    page.screenshot(path=screenshots / "participant-01-consent.png")
+    page.keyboard.press("Tab")
+    agree = page.get_by_role("button", name="Start the demo")
+    expect(agree).to_be_focused()
+    assert agree.evaluate("element => getComputedStyle(element).outlineStyle") == "solid"
+    page.keyboard.press("Enter")
+
+    # Pre-survey: required answers and the speed range are enforced in the page.
+    _heading(page, "Your driving preferences")
+    _step(page, 2, 10)
+    page.get_by_role("button", name="Continue").click()
+    expect(page.locator(".form-summary")).to_have_text("3 answers need your attention.")
+    expect(page.locator('[data-item="preferred_lane"] .field-error')).to_have_text("Please answer this question.")
+    page.get_by_label("Second lane from the right").check()
+    page.get_by_label("What speed do you prefer?").fill("35")
+    page.get_by_label("My preferred speed").check()
+    page.get_by_role("button", name="Continue").click()
+    expect(page.locator('[data-item="preferred_speed_m_s"] .field-error')).to_have_text(
+        "Enter a number from 20 to 30 m/s."
+    )
+    expect(page.get_by_label("What speed do you prefer?")).to_be_focused()
+    page.screenshot(path=screenshots / "participant-02-pre-survey-errors.png", full_page=True)
+    page.get_by_label("What speed do you prefer?").fill("26.5")
+    page.get_by_role("button", name="Continue").click()
+
+    # Block 1: the episode page with its countdown.
+    _heading(page, "Car A: drive 1 of 1")
+    _step(page, 3, 10)
+    page.screenshot(path=screenshots / "participant-03-episode.png")
+    _drive(page, finish, screenshots)
+
+    # The block survey; a reload resumes on it (the token is kept in sessionStorage).
+    _heading(page, "About this car: Car A")
+    page.reload()
+    _heading(page, "About this car: Car A")
+    _step(page, 4, 10)
+    page.locator('[data-item="important_points"]').get_by_text("Agree", exact=True).click()
+    page.get_by_role("button", name="Continue").click()
+    expect(page.locator(".form-summary")).to_have_text("4 answers need your attention.")
+    page.screenshot(path=screenshots / "participant-05-block-survey.png", full_page=True)
+    _rate_block(page, "Car A", [6, 5, 5, 4, 6])
+
+    for label, points in [("Car B", [3, 3, 2, 2, 3]), ("Car C", [4, 4, 4, 4, 4])]:
+        _heading(page, f"{label}: drive 1 of 1")
+        _drive(page, finish, None)
+        _rate_block(page, label, points)
+
+    # The final survey (optional comment), then the debrief with the completion code.
+    _heading(page, "One last question")
+    _step(page, 9, 10)
+    page.get_by_label("Any comments? (optional)").fill("The countdown was clear.")
+    page.get_by_role("button", name="Continue").click()
+    _heading(page, "Done")
+    _step(page, 10, 10)
+    expect(page.get_by_test_id("completion-code")).to_have_text("DEMO")
+    page.screenshot(path=screenshots / "participant-06-debrief.png")
+    assert errors == []
+    context.close()
+
+    stored = _stored_answers(live_server, "e2e-participant-1")
+    assert stored[("pre-survey", "preferred_lane")] == "2"
+    assert stored[("pre-survey", "preferred_speed_m_s")] == 26.5
+    assert stored[("pre-survey", "priority")] == "speed"
+    assert [stored[("block-1-survey", item)] for item in LIKERT_ITEMS] == [6, 5, 5, 4, 6]
+    assert [stored[("block-2-survey", item)] for item in LIKERT_ITEMS] == [3, 3, 2, 2, 3]
+    assert stored[("final-survey", "comments")] == "The countdown was clear."
+
+
+def test_dashboard_shows_studies_progress_and_exports(live_server: LiveServer, browser: Browser, screenshots: Path):
+    # A participant who declines, so the dashboard has a drop-out-side row of its own to show.
+    context = browser.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    page.goto(f"{live_server.url}/s/demo?PROLIFIC_PID=e2e-decliner&STUDY_ID=e2e-study&SESSION_ID=e2e-session-2")
+    page.get_by_role("button", name="I do not agree").click()
+    _heading(page, "Thank you")
+    context.close()
+
+    context = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(f"{live_server.url}/admin")
+    _heading(page, "Researcher dashboard")
+    page.get_by_label("Admin token").fill("not-the-token")
+    page.get_by_role("button", name="Sign in").click()
+    expect(page.get_by_role("alert")).to_have_text("That admin token was not accepted.")
+    page.get_by_label("Admin token").fill(ADMIN_TOKEN)
+    page.get_by_role("button", name="Sign in").click()
+
+    studies = page.locator("table", has=page.locator("caption", has_text="Studies on this server"))
+    expect(studies.locator("tbody tr")).to_have_count(1)
+    expect(studies).to_contain_text("Interject demo")
+    orders = page.locator("table", has=page.locator("caption", has_text="per condition order"))
+    expect(orders.locator("tbody tr")).to_have_count(6)  # Williams square of 3 conditions: 2n rows
+    participants = page.locator("table", has=page.locator("caption", has_text="Every participant"))
+    decliner = participants.locator("tr", has_text="e2e-decliner")
+    expect(decliner).to_contain_text("declined")
+    expect(decliner).to_contain_text("Consent")
+    conditions = page.locator("table", has=page.locator("caption", has_text="Conditions, questions asked"))
+    expect(conditions.locator("tbody tr")).to_have_count(3)
+    page.screenshot(path=screenshots / "dashboard-01-overview.png")
+    page.screenshot(path=screenshots / "dashboard-02-full.png", full_page=True)
+
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Download participants as CSV").click()
+    assert download.value.suggested_filename == "demo-participants.csv"
+    csv_text = Path(download.value.path()).read_text(encoding="utf-8")
+    assert csv_text.splitlines()[0].startswith('"study_slug","protocol_sha256"')
+    assert "e2e-decliner" in csv_text
+
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Download queries as Parquet").click()
+    assert download.value.suggested_filename == "demo-queries.parquet"
+    assert Path(download.value.path()).read_bytes()[:4] == b"PAR1"
+
+    with page.expect_download() as download:
+        page.get_by_role("button", name=re.compile("^Download every table")).click()
+    assert download.value.suggested_filename == "demo-export.zip"
+    with zipfile.ZipFile(download.value.path()) as bundle:
+        assert any(name.endswith("participants.csv") for name in bundle.namelist())
+
+    with page.expect_download() as download:
+        page.get_by_role("button", name="Download the data dictionary as JSON").click()
+    assert download.value.suggested_filename == "data-dictionary.json"
+    assert '"tables"' in Path(download.value.path()).read_text(encoding="utf-8")
+
+    page.locator("summary", has_text="queries").click()
+    expect(page.locator("table", has=page.locator("caption", has_text="Columns of queries"))).to_be_visible()
+    page.get_by_label("How many links").fill("2")
+    page.get_by_role("button", name="Create one-time links").click()
+    expect(page.locator(".new-links li")).to_have_count(2)
+    expect(page.locator(".new-links li").first).to_contain_text(f"{live_server.url}/s/demo?code=")
+    page.screenshot(path=screenshots / "dashboard-03-links-and-dictionary.png", full_page=True)
+
+    page.reload()  # the token is kept in this tab
+    _heading(page, "Researcher dashboard")
+    expect(page.get_by_role("button", name="Sign out")).to_be_visible()
+    assert errors == []
+    context.close()
