@@ -40,6 +40,8 @@ def _serve(conn: Connection, model_dir: str) -> None:
             request_id, op, key, args = conn.recv()
         except (EOFError, OSError):
             return
+        if op == "exit":
+            return
         try:
             if op == "open":
                 spec, history = args
@@ -144,15 +146,22 @@ class WorkerPool:
         return handle, resume
 
     def stop(self) -> None:
-        """Close the pipes (workers exit on end of file) and wait briefly for the processes."""
+        """Ask every worker to exit, wait briefly, then close the pipes.
+
+        An explicit request, not just closing our end: the reader thread blocked on the pipe keeps it open,
+        so the worker would never see the end of file. (If this process dies, the kernel closes it.)
+        """
         with self._lock:
             workers, self._workers = self._workers, []
         for worker in workers:
-            worker.conn.close()
+            with contextlib.suppress(OSError), worker.send_lock:
+                worker.conn.send((0, "exit", 0, ()))
         for worker in workers:
             worker.process.join(timeout=5)
             if worker.process.is_alive():
                 worker.process.terminate()
+                worker.process.join(timeout=5)
+            worker.conn.close()
 
 
 def _settle(future: asyncio.Future, ok: bool, value: Any) -> None:
