@@ -31,7 +31,7 @@ $(FRONTEND_STAMP): $(NODE_STAMP) $(FRONTEND_SOURCES)
 	touch $(FRONTEND_STAMP)
 
 run: setup frontend
-	$(VENV)/bin/interject demo gridworld
+	$(VENV)/bin/interject serve --protocol study_protocols/demo.yaml --host 127.0.0.1 --port 8000
 
 test: setup frontend
 	cd frontend && npm test
