@@ -1,0 +1,28 @@
+"""The shipped driving artifact: present, sha256 as its manifest says, and in the layout the env produces."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.tasks import ENCODING_SIZE, sample_tasks
+from models.driving.artifact import PRETRAINED_DIR, load_network, read_manifest, sha256_of
+from models.mlp import BoundLibrary
+
+
+def test_shipped_weights_match_their_manifest():
+    manifest = read_manifest()
+    assert sha256_of(PRETRAINED_DIR / manifest["weights"]) == manifest["sha256"]
+    assert manifest["training"]["steps"] > 0
+    assert manifest["observation"]["task_encoding"][1] - manifest["observation"]["task_encoding"][0] == ENCODING_SIZE
+
+
+def test_shipped_network_gives_q_for_every_hypothesis_of_a_real_observation(rng):
+    network = load_network()
+    env = InterjectHighwayEnv(conditioned=True)
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (network.input_dim,)
+    library = BoundLibrary(network, np.stack([t.encode() for t in sample_tasks(rng, 313)]))
+    q = library.q_values(obs)
+    assert q.shape == (313, 5)
+    assert np.all(np.isfinite(q))
