@@ -11,18 +11,15 @@ task (the env's reward, in [0, 1] per step, summed over the 40 steps).
 from __future__ import annotations
 
 import csv
-import multiprocessing
-import os
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from analysis.pareto import SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
-from backend.compute import use_one_thread
+from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DrivingTask, sample_task, sample_tasks
 from backend.querying import BoltzmannHuman, RepeatRule, make_discrete_strategy
@@ -130,7 +127,6 @@ class DrivingPoint:
 
 def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> DrivingPoint:
     """Every evaluation episode of one (method, parameter) point."""
-    use_one_thread()
     network = _network(config.model_dir)
     tasks = np.stack([t.encode() for t in library_tasks(config)])
     agent = OnlineAgent(
@@ -147,17 +143,13 @@ def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> 
     return DrivingPoint(point, float(np.mean([r.crashed for r in results])))
 
 
-def _run_star(job: tuple[DrivingSweepConfig, str, float]) -> DrivingPoint:
+def _run_job(job: tuple[DrivingSweepConfig, str, float]) -> DrivingPoint:
     return run_driving_point(*job)
 
 
 def run_driving_points(jobs: list[tuple[DrivingSweepConfig, str, float]], workers: int = 0) -> list[DrivingPoint]:
     """Run points in worker processes (``workers=0``: one per core), in job order, with a progress bar."""
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        return [_run_star(job) for job in tqdm(jobs, desc="driving sweep", unit="point")]
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        return list(tqdm(pool.imap(_run_star, jobs), total=len(jobs), desc="driving sweep", unit="point"))
+    return run_jobs(_run_job, jobs, workers, desc="driving sweep")
 
 
 def write_driving_csv(points: list[DrivingPoint], out: Path) -> None:

@@ -8,8 +8,6 @@ goals (common random numbers) and every number in the CSV can be reproduced from
 from __future__ import annotations
 
 import csv
-import multiprocessing
-import os
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -17,11 +15,10 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 from rich.table import Table
-from tqdm import tqdm
 
 from analysis.pareto import SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
-from backend.compute import use_one_thread
+from backend.compute import run_jobs
 from backend.envs.gridworld import HORIZON, GridWorld, TabularQLibrary, value_iteration
 from backend.querying import ArgmaxHuman, BoltzmannHuman, RepeatRule, SimulatedExpert, make_discrete_strategy
 
@@ -128,9 +125,8 @@ def run_point(config: GridSweepConfig, method: str, param: float) -> SweepPoint:
     return SweepPoint(method, float(param), float(queries.mean()), float(scores.mean()), se, len(results))
 
 
-def _run_point_star(args: tuple[GridSweepConfig, str, float]) -> SweepPoint:
-    use_one_thread()
-    return run_point(*args)
+def _run_job(job: tuple[GridSweepConfig, str, float]) -> SweepPoint:
+    return run_point(*job)
 
 
 def sweep_jobs(config: GridSweepConfig) -> list[tuple[GridSweepConfig, str, float]]:
@@ -140,11 +136,7 @@ def sweep_jobs(config: GridSweepConfig) -> list[tuple[GridSweepConfig, str, floa
 
 def run_points(jobs: list[tuple[GridSweepConfig, str, float]], workers: int = 0) -> list[SweepPoint]:
     """Run points in worker processes (``workers=0``: one per core) with a progress bar, in job order."""
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        return [_run_point_star(job) for job in tqdm(jobs, desc="gridworld sweep", unit="point")]
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        return list(tqdm(pool.imap(_run_point_star, jobs), total=len(jobs), desc="gridworld sweep", unit="point"))
+    return run_jobs(_run_job, jobs, workers, desc="gridworld sweep")
 
 
 def write_csv(points: list[SweepPoint], out: Path) -> None:

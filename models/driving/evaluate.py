@@ -15,15 +15,12 @@ recording each step's reward features. From those records:
 from __future__ import annotations
 
 import json
-import multiprocessing
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from backend.compute import use_one_thread
+from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv, RewardFeatures, task_reward
 from backend.envs.tasks import DrivingTask, sample_tasks
 from models.driving.artifact import MANIFEST_FILE, PRETRAINED_DIR, load_network
@@ -77,7 +74,6 @@ def drive_greedy(
 
 def _evaluate_task(job: tuple[EvaluationConfig, DrivingTask, list[DrivingTask]]) -> dict:
     """Drive one task's policy on the shared seeds; score its trajectories under every task."""
-    use_one_thread()
     config, task, all_tasks = job
     network = load_network(config.model_dir)
     env = InterjectHighwayEnv(config={"duration": config.duration}, fast=True, conditioned=True)
@@ -139,12 +135,7 @@ def evaluate(config: EvaluationConfig, workers: int = 0) -> tuple[EvaluationSumm
     """Run the evaluation in worker processes (``workers=0``: one per core)."""
     tasks = sample_tasks(np.random.default_rng(config.task_seed), config.n_tasks)
     jobs = [(config, task, tasks) for task in tasks]
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        rows = [_evaluate_task(job) for job in tqdm(jobs, desc="evaluate driving", unit="task")]
-    else:
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            rows = list(tqdm(pool.imap(_evaluate_task, jobs), total=len(jobs), desc="evaluate driving", unit="task"))
+    rows = run_jobs(_evaluate_task, jobs, workers, desc="evaluate driving")
     summary, matrix = summarise(config, rows)
     return summary, matrix, rows
 

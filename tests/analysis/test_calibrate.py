@@ -32,27 +32,14 @@ def test_a_step_curve_returns_the_closest_point_tried():
 
 
 def test_calibrate_command_rewrites_the_protocol(tmp_path):
-    import itertools
     import subprocess
     import sys
     from pathlib import Path
 
-    import numpy as np
-
-    from backend.envs.tasks import ENCODING_SIZE
     from backend.server.protocol.loader import load_protocol
-    from models.driving.artifact import TASK_START, export_network
-    from models.mlp import DenseLayer, TaskConditionedMLP
+    from tests.models.driving.dev_model import write_dev_model
 
-    # A DEVELOPMENT network for this test only (seeded random weights in the shipped layout).
-    rng = np.random.default_rng(2)
-    sizes = [TASK_START + ENCODING_SIZE + 3, 16, 5]
-    layers = [
-        DenseLayer((rng.normal(size=(o, i)) / np.sqrt(i)).astype(np.float32), rng.normal(size=o).astype(np.float32))
-        for i, o in itertools.pairwise(sizes)
-    ]
-    model_dir = tmp_path / "dev_model"
-    export_network(TaskConditionedMLP(layers, TASK_START, ENCODING_SIZE), model_dir, training={"development": True})
+    model_dir = write_dev_model(tmp_path / "dev_model", seed=2)
     source = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
     protocol = tmp_path / "demo.yaml"
     protocol.write_text(source.read_text().replace("duration_s: 20", "duration_s: 3"))

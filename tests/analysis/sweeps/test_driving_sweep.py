@@ -4,31 +4,18 @@ is reproducible from its seeds, and shares its episodes across methods."""
 from __future__ import annotations
 
 import csv
-import itertools
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from analysis.sweeps.driving import DRIVING_CSV_COLUMNS, DrivingSweepConfig, run_driving_point
-from backend.envs.tasks import ENCODING_SIZE
-from models.driving.artifact import TASK_START, export_network
-from models.mlp import DenseLayer, TaskConditionedMLP
+from tests.models.driving.dev_model import write_dev_model
 
 
 @pytest.fixture(scope="module")
 def dev_model_dir(tmp_path_factory):
-    """A DEVELOPMENT network for tests only: seeded random weights in the shipped layout."""
-    rng = np.random.default_rng(0)
-    sizes = [TASK_START + ENCODING_SIZE + 3, 32, 5]
-    layers = [
-        DenseLayer((rng.normal(size=(o, i)) / np.sqrt(i)).astype(np.float32), rng.normal(size=o).astype(np.float32))
-        for i, o in itertools.pairwise(sizes)
-    ]
-    out = tmp_path_factory.mktemp("dev_model")
-    export_network(TaskConditionedMLP(layers, TASK_START, ENCODING_SIZE), out, training={"development": True})
-    return out
+    return write_dev_model(tmp_path_factory.mktemp("dev_model"), seed=0, hidden=32)
 
 
 def config(model_dir, **overrides) -> DrivingSweepConfig:

@@ -2,31 +2,21 @@
 
 from __future__ import annotations
 
-import itertools
 import json
 
 import numpy as np
 import pytest
 
 from backend.envs.highway import InterjectHighwayEnv, task_reward
-from backend.envs.tasks import ENCODING_SIZE, sample_tasks
-from models.driving.artifact import TASK_START, export_network, load_network
+from backend.envs.tasks import sample_tasks
+from models.driving.artifact import load_network
 from models.driving.evaluate import EvaluationConfig, drive_greedy, evaluate, write_evaluation
-from models.mlp import DenseLayer, TaskConditionedMLP
+from tests.models.driving.dev_model import write_dev_model
 
 
 @pytest.fixture(scope="module")
 def dev_model_dir(tmp_path_factory):
-    """A DEVELOPMENT network for tests only: seeded random weights in the shipped layout."""
-    rng = np.random.default_rng(1)
-    sizes = [TASK_START + ENCODING_SIZE + 3, 16, 5]
-    layers = [
-        DenseLayer((rng.normal(size=(o, i)) / np.sqrt(i)).astype(np.float32), rng.normal(size=o).astype(np.float32))
-        for i, o in itertools.pairwise(sizes)
-    ]
-    out = tmp_path_factory.mktemp("dev_model")
-    export_network(TaskConditionedMLP(layers, TASK_START, ENCODING_SIZE), out, training={"development": True})
-    return out
+    return write_dev_model(tmp_path_factory.mktemp("dev_model"), seed=1, hidden=16)
 
 
 def test_specificity_matrix_scores_each_trajectory_under_every_task(dev_model_dir, tmp_path):
