@@ -86,6 +86,41 @@ def sweep_driving(
     run_driving_sweep(config, grids, out=out, plot=plot, workers=workers)
 
 
+@sweep_app.command("pushing")
+def sweep_pushing(
+    out: Annotated[Path, typer.Option(help="CSV file to write, one row per (method, parameter).")],
+    plot: Annotated[Path | None, typer.Option(help="PNG file for the Pareto frontiers.")] = None,
+    episodes: Annotated[int, typer.Option(help="Evaluation episodes per point.")] = 100,
+    hypotheses: Annotated[int, typer.Option(help="Goals in the robot's library.")] = 32,
+    pairs: Annotated[int, typer.Option(help="M, candidate pairs sampled per decision (the original used 200).")] = 32,
+    seed: Annotated[int, typer.Option(help="Seed of goals, starts, expert and strategies.")] = 0,
+    library_seed: Annotated[int, typer.Option(help="Seed of the library's goals.")] = 1,
+    beta: Annotated[float, typer.Option(help="Precision of the robot's model and of the expert.")] = 10.0,
+    grid: Annotated[
+        list[str] | None, typer.Option(help="METHOD=V1,V2,... (repeatable); default: the paper's grids.")
+    ] = None,
+    model_dir: Annotated[
+        Path | None, typer.Option(help="Folder of the actor-critic (default: the shipped one).")
+    ] = None,
+    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+) -> None:
+    """The paper's block-pushing simulation: continuous EVOI, Uncertainty and Random, Boltzmann expert."""
+    from analysis.sweeps.pushing import PAPER_PUSHING_GRIDS, PushingSweepConfig, run_pushing_sweep
+    from models.pushing.artifact import PRETRAINED_DIR
+
+    config = PushingSweepConfig(
+        episodes=episodes,
+        n_hypotheses=hypotheses,
+        n_pairs=pairs,
+        library_seed=library_seed,
+        seed=seed,
+        beta=beta,
+        model_dir=model_dir or PRETRAINED_DIR,
+    )
+    grids = {**PAPER_PUSHING_GRIDS, **parse_grids(grid or [])}
+    run_pushing_sweep(config, grids, out=out, plot=plot, workers=workers)
+
+
 @demo_app.command("gridworld")
 def demo_gridworld(
     episodes: Annotated[int, typer.Option(help="Episodes per method.")] = 100,
@@ -125,6 +160,50 @@ def train_driving(
     train(config)
     if export_dir is not None:
         typer.echo(f"wrote {export_checkpoint(checkpoint_dir, export_dir)}")
+
+
+@train_app.command("pushing")
+def train_pushing(
+    steps: Annotated[
+        int, typer.Option(help="Total environment steps of the run (a resume continues to it).")
+    ] = 150_000,
+    seed: Annotated[int, typer.Option(help="Seed of initialisation, exploration and episodes.")] = 0,
+    checkpoint_dir: Annotated[Path, typer.Option(help="Checkpoint folder.")] = Path("models/checkpoints/pushing"),
+    checkpoint_every: Annotated[int, typer.Option(help="Environment steps between checkpoints.")] = 10_000,
+    resume: Annotated[bool, typer.Option(help="Continue from the checkpoint in --checkpoint-dir.")] = False,
+    export_dir: Annotated[
+        Path | None, typer.Option(help="Write the trained actor-critic and its manifest here at the end.")
+    ] = None,
+) -> None:
+    """Train the goal-conditioned pushing SAC (256 x 256, hindsight relabelling), checkpointing as it goes."""
+    from models.pushing.artifact import export_checkpoint
+    from models.pushing.train import TrainConfig, train
+
+    config = TrainConfig(
+        total_steps=steps, seed=seed, checkpoint_dir=checkpoint_dir, checkpoint_every=checkpoint_every, resume=resume
+    )
+    train(config)
+    if export_dir is not None:
+        typer.echo(f"wrote {export_checkpoint(checkpoint_dir, export_dir)}")
+
+
+@evaluate_app.command("pushing")
+def evaluate_pushing(
+    episodes: Annotated[int, typer.Option(help="Held-out goals (one episode each).")] = 500,
+    model_dir: Annotated[
+        Path | None, typer.Option(help="Folder of the actor-critic (default: the shipped one).")
+    ] = None,
+    write_manifest: Annotated[bool, typer.Option(help="Store the figures in the model's manifest.")] = False,
+) -> None:
+    """Success rate of the actor given the true goal, on held-out goals and starts."""
+    from models.pushing.artifact import PRETRAINED_DIR, load_network, write_evaluation
+    from models.pushing.evaluate import evaluate
+
+    directory = model_dir or PRETRAINED_DIR
+    result = evaluate(load_network(directory), episodes).as_dict()
+    if write_manifest:
+        write_evaluation(directory, result)
+    typer.echo(result)
 
 
 @evaluate_app.command("driving")

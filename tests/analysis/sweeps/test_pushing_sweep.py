@@ -1,0 +1,77 @@
+"""The pushing sweep on a random-weight actor-critic (labelled as such in its manifest): it runs end to end, is
+reproducible from its seeds and shares its episodes across methods."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from analysis.sweeps.pushing import (
+    PUSHING_CSV_COLUMNS,
+    PushingSweepConfig,
+    episode_streams,
+    make_continuous_strategy,
+    run_pushing_point,
+)
+from tests.models.pushing.factories import shipped_random_actor_critic
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    return shipped_random_actor_critic(np.random.default_rng(3), tmp_path_factory.mktemp("random_actor_critic"))
+
+
+def config(model_dir, **overrides) -> PushingSweepConfig:
+    base = {"episodes": 2, "n_hypotheses": 6, "n_pairs": 4, "max_queries_per_step": 1, "model_dir": model_dir}
+    return PushingSweepConfig(**{**base, **overrides})
+
+
+def test_point_is_reproducible_and_counts_queries(model_dir):
+    first = run_pushing_point(config(model_dir), "random", 1.0)
+    assert first == run_pushing_point(config(model_dir), "random", 1.0)
+    assert first.point.mean_queries == 50.0  # p = 1 asks once at each of the 50 steps (the cap is 1 per state)
+    assert run_pushing_point(config(model_dir), "random", 0.0).point.mean_queries == 0.0
+
+
+def test_methods_that_never_ask_push_the_same_episodes(model_dir):
+    silent = [run_pushing_point(config(model_dir), m, p) for m, p in (("evoi", 1e9), ("uncertainty", 1e9))]
+    silent.append(run_pushing_point(config(model_dir), "random", 0.0))
+    assert len({(s.point.mean_score, s.success_rate) for s in silent}) == 1
+    assert all(s.point.mean_queries == 0.0 for s in silent)
+
+
+def test_evoi_with_a_zero_threshold_asks(model_dir):
+    point = run_pushing_point(config(model_dir), "evoi", 0.0).point
+    assert point.mean_queries > 0
+
+
+def test_episode_streams_are_independent_and_fixed_by_seed_and_episode():
+    draws = [g.integers(2**31) for g in episode_streams(0, 4)]
+    assert draws == [g.integers(2**31) for g in episode_streams(0, 4)]
+    assert len(set(draws)) == 3
+    assert draws != [g.integers(2**31) for g in episode_streams(0, 5)]
+
+
+def test_strategy_factory_knows_the_three_methods():
+    assert make_continuous_strategy("evoi", 0.03, 200).n_pairs == 200
+    assert make_continuous_strategy("uncertainty", 0.01, 7).n_pairs == 7
+    assert make_continuous_strategy("random", 0.25, 200).n_pairs == 1
+    with pytest.raises(ValueError, match="method"):
+        make_continuous_strategy("oracle", 1.0, 1)
+
+
+def test_cli_writes_csv_and_plot(model_dir, tmp_path):
+    out, plot = tmp_path / "pushing.csv", tmp_path / "pushing.png"
+    command = [sys.executable, "-m", "backend.cli", "sweep", "pushing", "--out", str(out), "--plot", str(plot)]
+    command += ["--episodes", "1", "--hypotheses", "4", "--pairs", "3", "--workers", "1", "--model-dir", str(model_dir)]
+    command += ["--grid", "evoi=0.1", "--grid", "uncertainty=1e9", "--grid", "random=0.5"]
+    subprocess.run(command, check=True, capture_output=True)
+    with out.open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert tuple(rows[0]) == PUSHING_CSV_COLUMNS
+    assert [(r["method"], r["param"]) for r in rows] == [("evoi", "0.1"), ("uncertainty", "1e+09"), ("random", "0.5")]
+    assert plot.stat().st_size > 0
