@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, str] = {
     "evoi": "backend.bench.evoi",
     "decision": "backend.bench.decision",
     "road": "backend.bench.road",
+    "sessions": "backend.bench.sessions",
 }
 
 

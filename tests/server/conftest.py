@@ -117,11 +117,19 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
 
 
 def make_settings(tmp_path: Path, database_url: str | None = None, **extra: object) -> Settings:
+    """Settings of a test app; its episodes (if its lifespan runs) use the development Q-library, one worker."""
+    from tests.server.devmodel import export_development_network
+
+    model_dir = tmp_path / "dev-model"
+    if not model_dir.exists():
+        export_development_network(model_dir)
     return Settings(
         var_dir=tmp_path / "var",
         database_url=database_url or f"sqlite:///{tmp_path / 'study.sqlite3'}",
         admin_token=ADMIN_TOKEN,
         touch_interval_s=0,
+        model_dir=model_dir,
+        episode_workers=1,
         **extra,
     )
 

@@ -117,6 +117,7 @@ class EpisodeRunner:
         self._answer: asyncio.Future[int] | None = None
         self._query_lock = asyncio.Lock()
         self._tasks: list[asyncio.Task] = []
+        self._ending = False
 
     # -- life cycle -----------------------------------------------------------------------------------------
 
@@ -205,7 +206,7 @@ class EpisodeRunner:
             held = await asyncio.to_thread(
                 store.renew, self.db, self.access.episode_id, self.service.owner, utcnow(), lease_s
             )
-            if not held:
+            if not held and not self._ending:  # finishing the episode clears the lease itself
                 raise ConflictError("another connection runs this drive now", code="episode_busy")
 
     # -- the drive ------------------------------------------------------------------------------------------
@@ -317,6 +318,7 @@ class EpisodeRunner:
 
     async def _end(self, reason: str, t_s: float, status: EpisodeStatus = EpisodeStatus.COMPLETED) -> None:
         episode_id = self.access.episode_id
+        self._ending = True
         next_page = await asyncio.to_thread(store.finish, self.db, self.state.protocols, episode_id, status, utcnow())
         asked, answered = await asyncio.to_thread(store.counts, self.db, episode_id)
         await self.conn.send(

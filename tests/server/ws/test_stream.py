@@ -81,7 +81,8 @@ def _server(tmp_path: Path, database_url: str, model_dir: Path, text: str, **env
 
 @pytest.fixture
 def drive_server(tmp_path: Path, database_url: str, dev_model_dir: Path) -> Iterator[LiveServer]:
-    server = _server(tmp_path, database_url, dev_model_dir, DRIVE_STUDY)
+    # a 1 s lease is renewed every third of a second: renewals race every step and the episode's end
+    server = _server(tmp_path, database_url, dev_model_dir, DRIVE_STUDY, INTERJECT_EPISODE_LEASE_S="1")
     server.start()
     yield server
     server.stop()
