@@ -1,12 +1,10 @@
-// The episode page (Start, countdown, then the drive view) and the status view mounted at the drive-view
-// boundary while the live view is not in the build.
+// The episode page: Start, the countdown, then the drive view mounted at the boundary.
 import { afterEach, describe, expect, it, vi } from "vitest";
 import { createApi } from "../src/api/client";
 import type { EpisodePage } from "../src/api/types";
-import type { DriveContext, DriveMount } from "../src/drive/boundary";
-import { episodeStatusView } from "../src/drive/status";
+import type { DriveMount } from "../src/drive/boundary";
 import { episodePage } from "../src/pages/episode";
-import { BASE, PAGES, fakeServer, json } from "./fixtures";
+import { BASE, PAGES } from "./fixtures";
 
 const PAGE = PAGES[3] as EpisodePage;
 
@@ -58,57 +56,5 @@ describe("episodePage", () => {
     await Promise.resolve();
     expect(drive.calls).toEqual(["start"]);
     expect(view.element.querySelector<HTMLElement>(".episode-intro")?.hidden).toBe(true);
-  });
-});
-
-describe("episodeStatusView", () => {
-  it("follows the episode's status on the server and reports its end", async () => {
-    vi.useFakeTimers();
-    let status = "pending";
-    const server = fakeServer(() =>
-      json(200, { episode_id: PAGE.episode_id, page_id: PAGE.id, block_label: "Car A", is_practice: false, duration_s: 20, countdown_s: 3, status }),
-    );
-    let ended = 0;
-    const context: DriveContext = {
-      page: PAGE,
-      api: createApi({ baseUrl: BASE, token: () => "t", fetch: server.fetch }),
-      token: "t",
-      hooks: { ended: () => (ended += 1), notice: () => undefined },
-    };
-    const view = episodeStatusView(context, 1000);
-    expect(await view.resumable).toBe(false);
-    view.start();
-    expect(view.element.textContent).toContain("not included in this version");
-    await vi.advanceTimersByTimeAsync(2500);
-    expect(ended).toBe(0);
-    status = "completed";
-    await vi.advanceTimersByTimeAsync(1000);
-    expect(ended).toBe(1);
-    const polls = server.sent.length;
-    await vi.advanceTimersByTimeAsync(5000);
-    expect(server.sent.length).toBe(polls);
-    expect(server.sent.every((sent) => sent.path === `/api/v1/participant/episodes/${PAGE.episode_id}`)).toBe(true);
-  });
-
-  it("reports a lost connection and keeps trying", async () => {
-    vi.useFakeTimers();
-    let online = false;
-    const notices: (string | null)[] = [];
-    const server = fakeServer(() =>
-      online
-        ? json(200, { episode_id: PAGE.episode_id, page_id: PAGE.id, block_label: "Car A", is_practice: false, duration_s: 20, countdown_s: 3, status: "running" })
-        : Promise.reject(new TypeError("offline")),
-    );
-    const view = episodeStatusView(
-      { page: PAGE, api: createApi({ baseUrl: BASE, token: () => "t", fetch: server.fetch }), token: "t", hooks: { ended: () => undefined, notice: (m) => notices.push(m) } },
-      1000,
-    );
-    view.start();
-    await vi.advanceTimersByTimeAsync(10);
-    expect(notices.at(-1)).toContain("could not be reached");
-    online = true;
-    await vi.advanceTimersByTimeAsync(1000);
-    expect(notices.at(-1)).toBeNull();
-    view.destroy();
   });
 });

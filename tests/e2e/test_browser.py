@@ -1,15 +1,14 @@
-"""The browser side end to end: a participant goes through the demo protocol in Chromium, then the
-researcher dashboard shows it and hands out the exports.
-
-The drive itself is not in this build (the live drive view comes with the episode WebSocket), so each
-drive is ended through ``services.episodes.finish_episode``, the hook docs/server.md gives episode
-workers (the server tests' walker uses it the same way); the episode page notices the end on its own.
-Everything else is real: the server process, its SQLite database, the built frontend, the browser.
+"""The browser side end to end: a participant goes through the demo protocol in Chromium, driving each
+car live over the episode WebSocket and answering its questions with the arrow keys; then the researcher
+dashboard shows it and hands out the exports. Everything is real: the server process with its simulation
+worker (the server tests' seeded development network as the driving model), its SQLite database, the built
+frontend, the browser.
 """
 
 from __future__ import annotations
 
 import re
+import time
 import zipfile
 from pathlib import Path
 
@@ -17,9 +16,8 @@ import pytest
 from playwright.sync_api import Browser, Page, expect
 from sqlalchemy import select
 
-from backend.server.db.models import Participant, SurveyAnswer
+from backend.server.db.models import Episode, Participant, Query, QueryStatus, SurveyAnswer
 from tests.e2e.conftest import ADMIN_TOKEN, VIEWPORT, LiveServer
-from tests.server.walk import episode_finisher
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -46,8 +44,28 @@ def _stored_answers(server: LiveServer, external_id: str) -> dict[tuple[str, str
     return {(page, item): number if number is not None else text for page, item, number, text in rows}
 
 
-def _drive(page: Page, finish, screenshots: Path | None) -> None:
-    """An episode page: Start, the countdown renders, the drive-view boundary mounts, the drive ends."""
+def _canvas_drawn(page: Page, selector: str) -> bool:
+    """Whether the canvas shows a picture: the drive's road is grey, the blank canvas transparent."""
+    return page.locator(selector).evaluate(
+        """canvas => {
+            const data = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
+            for (let i = 3; i < data.length; i += 4 * 97) if (data[i] !== 0) return true;
+            return false;
+        }"""
+    )
+
+
+def _time_left(page: Page) -> int:
+    text = page.locator(".drive-time").text_content() or ""
+    match = re.fullmatch(r"Time left: (\d+) s", text)
+    assert match, text
+    return int(match.group(1))
+
+
+def _drive(page: Page, next_heading: str, screenshots: Path | None, *, reload_after_s: float | None = None) -> int:
+    """An episode page: Start, the countdown, then the live drive, answering every question by keyboard
+    (alternating sides) until the next page shows; optionally reloading the page mid-drive. Returns the
+    number of answers."""
     expect(page.locator(".episode-facts")).to_contain_text("20 seconds")
     page.get_by_role("button", name="Start the drive").click()
     countdown = page.get_by_role("timer")
@@ -55,11 +73,36 @@ def _drive(page: Page, finish, screenshots: Path | None) -> None:
     expect(countdown.locator(".countdown-number")).to_have_text(re.compile(r"^[1-3]$"))
     if screenshots is not None:
         page.screenshot(path=screenshots / "participant-04-countdown.png")
-    expect(page.locator(".drive-status")).to_contain_text("moves on by itself", timeout=10_000)
-    episode_id = page.locator(".episode").get_attribute("data-episode")
-    assert episode_id is not None
-    assert re.fullmatch(r"[0-9a-f]{24}", episode_id)
-    finish(episode_id)
+    expect(countdown).to_be_hidden(timeout=10_000)
+    started = time.monotonic()
+    answers = 0
+    reloaded = reload_after_s is None
+    heading = page.get_by_role("heading", level=1)
+    options = page.locator(".query:not([hidden]) .option-left:not([disabled])")
+    while (heading.text_content() or "") != next_heading:
+        assert time.monotonic() - started < 150, "the drive did not end"
+        if options.count() > 0:
+            if answers == 0 and screenshots is not None:
+                assert _canvas_drawn(page, ".option-left .preview-canvas")
+                page.screenshot(path=screenshots / "participant-05-question.png")
+            answers += 1
+            page.keyboard.press("ArrowLeft" if answers % 2 else "ArrowRight")
+            expect(page.locator(".query")).to_be_hidden(timeout=30_000)
+        elif not reloaded and time.monotonic() - started > reload_after_s and _time_left(page) < 18:
+            before = _time_left(page)
+            page.reload()
+            reloaded = True
+            # Resumed where the server left it: driving again without Start or countdown, time left carried on.
+            expect(page.locator(".drive-state, .query:not([hidden])").first).to_be_visible()
+            expect(page.locator(".drive-state")).to_have_text(re.compile("^(Driving|The car is asking)"))
+            expect(page.get_by_role("button", name="Start the drive")).to_be_hidden()
+            assert _time_left(page) <= before
+        elif screenshots is not None and answers > 0 and _time_left(page) < 15:
+            assert _canvas_drawn(page, ".drive-canvas")
+            page.screenshot(path=screenshots / "participant-06-driving.png")
+            screenshots = None
+        page.wait_for_timeout(100)
+    return answers
 
 
 def _rate_block(page: Page, label: str, points: list[int]) -> None:
@@ -81,7 +124,6 @@ def _rate_block(page: Page, label: str, points: list[int]) -> None:
 
 
 def test_participant_completes_the_demo_protocol(live_server: LiveServer, browser: Browser, screenshots: Path):
-    finish = episode_finisher(live_server.database)
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
     errors: list[str] = []
@@ -116,11 +158,12 @@ def test_participant_completes_the_demo_protocol(live_server: LiveServer, browse
     page.get_by_label("What speed do you prefer?").fill("26.5")
     page.get_by_role("button", name="Continue").click()
 
-    # Block 1: the episode page with its countdown.
+    # Block 1: the episode page (the stream's first picture behind it), the countdown, the drive.
     _heading(page, "Car A: drive 1 of 1")
     _step(page, 3, 10)
+    expect(page.locator(".drive-state")).to_have_text("Connected. The drive starts after the countdown.")
     page.screenshot(path=screenshots / "participant-03-episode.png")
-    _drive(page, finish, screenshots)
+    answers = _drive(page, "About this car: Car A", screenshots)
 
     # The block survey; a reload resumes on it (the token is kept in sessionStorage).
     _heading(page, "About this car: Car A")
@@ -130,12 +173,13 @@ def test_participant_completes_the_demo_protocol(live_server: LiveServer, browse
     page.locator('[data-item="important_points"]').get_by_text("Agree", exact=True).click()
     page.get_by_role("button", name="Continue").click()
     expect(page.locator(".form-summary")).to_have_text("4 answers need your attention.")
-    page.screenshot(path=screenshots / "participant-05-block-survey.png", full_page=True)
+    page.screenshot(path=screenshots / "participant-07-block-survey.png", full_page=True)
     _rate_block(page, "Car A", [6, 5, 5, 4, 6])
 
-    for label, points in [("Car B", [3, 3, 2, 2, 3]), ("Car C", [4, 4, 4, 4, 4])]:
+    # Car B's drive is reloaded half-way: it resumes where the server left it.
+    for label, points, reload_after_s in [("Car B", [3, 3, 2, 2, 3], 3.0), ("Car C", [4, 4, 4, 4, 4], None)]:
         _heading(page, f"{label}: drive 1 of 1")
-        _drive(page, finish, None)
+        answers += _drive(page, f"About this car: {label}", None, reload_after_s=reload_after_s)
         _rate_block(page, label, points)
 
     # The final survey (optional comment), then the debrief with the completion code.
@@ -146,7 +190,7 @@ def test_participant_completes_the_demo_protocol(live_server: LiveServer, browse
     _heading(page, "Done")
     _step(page, 10, 10)
     expect(page.get_by_test_id("completion-code")).to_have_text("DEMO")
-    page.screenshot(path=screenshots / "participant-06-debrief.png")
+    page.screenshot(path=screenshots / "participant-08-debrief.png")
     assert errors == []
     context.close()
 
@@ -157,6 +201,18 @@ def test_participant_completes_the_demo_protocol(live_server: LiveServer, browse
     assert [stored[("block-1-survey", item)] for item in LIKERT_ITEMS] == [6, 5, 5, 4, 6]
     assert [stored[("block-2-survey", item)] for item in LIKERT_ITEMS] == [3, 3, 2, 2, 3]
     assert stored[("final-survey", "comments")] == "The countdown was clear."
+
+    # Every drive is complete, and every question the browser answered is stored with its response time.
+    with live_server.database.session() as session:
+        participant = session.scalars(select(Participant).where(Participant.external_id == "e2e-participant-1")).one()
+        episodes = session.scalars(select(Episode).where(Episode.participant_id == participant.id)).all()
+        queries = session.scalars(
+            select(Query).join(Episode, Episode.id == Query.episode_id).where(Episode.participant_id == participant.id)
+        ).all()
+    assert sorted(episode.status.value for episode in episodes) == ["completed"] * 3
+    answered = [query for query in queries if query.status is QueryStatus.ANSWERED]
+    assert len(answered) == answers
+    assert all(query.response_time_ms is not None and query.response_time_ms > 0 for query in answered)
 
 
 def test_dashboard_shows_studies_progress_and_exports(live_server: LiveServer, browser: Browser, screenshots: Path):

@@ -3,9 +3,8 @@
 // The episode page owns what comes before the drive (what the drive is, the "Start" button, the countdown)
 // and what comes after (the next page). A DriveView owns the drive itself: it is mounted when the page
 // opens (so it can connect while the participant reads), started when the countdown ends, and reports
-// the drive's end. The live view (canvas at 15 fps, questions with preview clips, reconnection) implements
-// this over the episode WebSocket; until it is part of the build, `episodeStatusView` (./status.ts) is
-// mounted instead: it does not drive, it follows the episode's status on the server.
+// the drive's end. The live view (./live.ts: canvas at 15 fps, questions with preview clips, reconnection)
+// implements it over the episode WebSocket; tests mount their own.
 import type { Api } from "../api/client";
 import type { EpisodePage } from "../api/types";
 

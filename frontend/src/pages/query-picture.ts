@@ -4,6 +4,9 @@ import { ACTION_LABELS } from "../drive/labels";
 import { h, svg } from "../ui/dom";
 
 const ROAD = { x: 0, y: 0, width: 300, lane: 26, lanes: 4 };
+// The drive's own colours (highway-env): your car green, the others light blue.
+const EGO = "#32c800";
+const OTHER = "#64c8ff";
 
 function road(title: string, path: SVGElement[]): SVGSVGElement {
   const height = ROAD.lane * ROAD.lanes;
@@ -27,13 +30,13 @@ function road(title: string, path: SVGElement[]): SVGSVGElement {
     "svg",
     { viewBox: `0 0 ${ROAD.width} ${height}`, class: "road", "aria-hidden": "true", focusable: "false" },
     svg("title", {}, title),
-    svg("rect", { x: 0, y: 0, width: ROAD.width, height, fill: "#5b6270" }),
+    svg("rect", { x: 0, y: 0, width: ROAD.width, height, fill: "#646464" }),
     ...markings,
     svg("line", { x1: 0, x2: ROAD.width, y1: 1, y2: 1, stroke: "#ffffff", "stroke-width": 2 }),
     svg("line", { x1: 0, x2: ROAD.width, y1: height - 1, y2: height - 1, stroke: "#ffffff", "stroke-width": 2 }),
-    car(190, 2, "#2f6fb0"),
-    car(250, 1, "#2f6fb0"),
-    car(60, 2, "#f2b134"),
+    car(190, 2, OTHER),
+    car(250, 1, OTHER),
+    car(60, 2, EGO),
     ...path,
   );
 }
@@ -70,8 +73,8 @@ export function queryPicture(): HTMLElement {
         role: "img",
         "aria-label":
           "Example question. The drive is paused and the car asks which you prefer. Left option: " +
-          `${ACTION_LABELS.lane_left}, shown as a short clip of the yellow car moving one lane up. Right option: ` +
-          `${ACTION_LABELS.slower}, shown as a clip of the yellow car staying in its lane behind the blue car. ` +
+          `${ACTION_LABELS.lane_left}, shown as a short clip of the green car (yours) moving one lane up. Right option: ` +
+          `${ACTION_LABELS.slower}, shown as a clip of the green car staying in its lane behind a blue car. ` +
           "Press the left arrow key or click the left clip for the left option, the right arrow key or the right clip for the right one.",
       },
       h("p", { class: "picture-question" }, "Which do you prefer?"),
@@ -85,7 +88,7 @@ export function queryPicture(): HTMLElement {
     h(
       "figcaption",
       {},
-      "What a question looks like: the drive pauses, each option plays as a short clip of what the yellow car " +
+      "What a question looks like: the drive pauses, each option plays as a short clip of what the green car " +
         "(yours) would do, and you pick the one you prefer. The drive continues right after your answer.",
     ),
   );

@@ -4,7 +4,7 @@
 import { type Api, ApiError, call, createApi } from "../api/client";
 import type { Answers, EpisodePage, Page, ParticipantState, StudyPublic, SurveyPage } from "../api/types";
 import type { DriveMount } from "../drive/boundary";
-import { episodeStatusView } from "../drive/status";
+import { liveDriveView } from "../drive/live";
 import { episodePage } from "../pages/episode";
 import { completePage, consentPage, declinedPage, instructionsPage } from "../pages/simple";
 import { surveyForm } from "../pages/survey";
@@ -41,7 +41,7 @@ export class ParticipantFlow {
     options: FlowOptions = {},
   ) {
     this.api = options.api ?? createApi({ baseUrl: window.location.origin, token: () => this.token });
-    this.mountDrive = options.mountDrive ?? episodeStatusView;
+    this.mountDrive = options.mountDrive ?? ((context) => liveDriveView(context));
     this.redirect =
       options.redirect ?? ((url) => window.setTimeout(() => window.location.assign(url), REDIRECT_DELAY_MS));
     this.events = new EventLog((events) =>
