@@ -169,7 +169,7 @@ def train_pushing(
     ] = 150_000,
     seed: Annotated[int, typer.Option(help="Seed of initialisation, exploration and episodes.")] = 0,
     checkpoint_dir: Annotated[Path, typer.Option(help="Checkpoint folder.")] = Path("models/checkpoints/pushing"),
-    checkpoint_every: Annotated[int, typer.Option(help="Environment steps between checkpoints.")] = 10_000,
+    checkpoint_every: Annotated[int, typer.Option(help="Environment steps between checkpoints.")] = 5_000,
     resume: Annotated[bool, typer.Option(help="Continue from the checkpoint in --checkpoint-dir.")] = False,
     export_dir: Annotated[
         Path | None, typer.Option(help="Write the trained actor-critic and its manifest here at the end.")

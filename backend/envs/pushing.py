@@ -4,10 +4,13 @@ The paper's third experiment uses Fetch push (gymnasium-robotics, MuJoCo). On th
 relabelling on Fetch push trains at about 32 steps/s, so the million-odd steps it needs are out of reach
 (``analysis/results/pushing/README.md`` has the measurements). This task keeps Fetch push's structure at a
 fraction of the cost: an end effector moved by a continuous 2-D displacement command, a block it can only move
-by pushing, a goal on the table drawn from a prior (the hidden task omega), Fetch's sparse reward (0 when the
-block is within the success radius of the goal, -1 otherwise) over a fixed horizon, and a goal-env
-observation (``observation``, ``achieved_goal`` = the block, ``desired_goal`` = the goal) so that SB3's
-hindsight replay buffer can relabel goals.
+by pushing, a goal on the table drawn from a prior (the hidden task omega), success when the block is within a
+radius of the goal, a fixed horizon, and a goal-env observation (``observation``, ``achieved_goal`` = the
+block, ``desired_goal`` = the goal) so that SB3's hindsight replay buffer can relabel goals.
+
+The reward is FetchPushDense's, minus the block-to-goal distance, in decimetres (``reward_scale``): Fetch's
+sparse reward (0 at the goal, -1 elsewhere) gave no success after 20,000 SAC + HER steps here (results README),
+and the dense one is a function of the block and the goal only, so hindsight relabelling still applies.
 
 Physics is quasi-static: the pusher moves by the commanded displacement (clipped to the table); if it then
 overlaps the block, the block is pushed out along the line of centres until the discs touch; the block stays
@@ -34,12 +37,14 @@ class PushingConfig:
     table_half: float = 0.25  # [m] the table is [-table_half, table_half]^2
     pusher_radius: float = 0.02  # [m]
     block_radius: float = 0.03  # [m]
-    max_step: float = 0.02  # [m] displacement of the pusher for an action of norm 1 per axis
+    max_step: float = 0.03  # [m] displacement of the pusher for an action of 1 on an axis
     success_radius: float = 0.04  # [m] block-to-goal distance counted as success
     goal_half: float = 0.2  # [m] the goal prior is uniform over [-goal_half, goal_half]^2
     block_half: float = 0.15  # [m] the block starts uniform over [-block_half, block_half]^2
-    pusher_start_max: float = 0.12  # [m] the pusher starts at most this far from the block's centre
-    horizon: int = 50  # [steps] per episode, as Fetch's
+    pusher_start_max: float = 0.1  # [m] the pusher starts at most this far from the block's centre
+    horizon: int = 30  # [steps] per episode
+    reward: str = "dense"  # "dense": -reward_scale * distance; "sparse": Fetch's 0 at the goal, -1 elsewhere
+    reward_scale: float = 10.0  # [1/m] of the dense reward (distance in decimetres)
     gamma: float = 0.95  # discount the critic is trained with (the Q scale depends on it)
 
     def __post_init__(self) -> None:
@@ -47,6 +52,8 @@ class PushingConfig:
             raise TaskError("max_step must be below the sum of the radii, or the pusher could pass the block")
         if self.goal_half > self.table_half - self.block_radius:
             raise TaskError("goals must lie where the block can reach")
+        if self.reward not in ("dense", "sparse"):
+            raise TaskError(f"reward must be 'dense' or 'sparse', got {self.reward!r}")
 
 
 OBSERVATION_SIZE = 6  # pusher (2), block (2), block - pusher (2)
@@ -143,8 +150,11 @@ class PlanarPushEnv(gym.Env):
         return self._observation(), reward, False, truncated, self._info()
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
-        """Fetch's sparse reward, vectorised for hindsight relabelling: 0 at the goal, -1 elsewhere."""
-        return -(~goal_reached(achieved_goal, desired_goal, self.config.success_radius)).astype(np.float32)
+        """The reward of block position(s) and goal(s), vectorised for hindsight relabelling (module docstring)."""
+        if self.config.reward == "sparse":
+            return -(~goal_reached(achieved_goal, desired_goal, self.config.success_radius)).astype(np.float32)
+        distance = np.linalg.norm(np.asarray(achieved_goal) - np.asarray(desired_goal), axis=-1)
+        return (-self.config.reward_scale * distance).astype(np.float32)
 
     def state(self) -> dict[str, list[float]]:
         """Positions, for logging and plotting."""

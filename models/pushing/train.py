@@ -3,10 +3,10 @@
 One SAC agent for every goal, as in the paper (appendix C: "a general policy parameterized by the block's
 current position as well as the goal position", two hidden layers of 256): the goal is the env's
 ``desired_goal`` and is drawn from the prior at every reset, so a library of N goal hypotheses is one batched
-pass of the actor and one of the critic (:mod:`models.pushing.library`). The sparse Fetch reward makes
-hindsight relabelling (SB3's ``HerReplayBuffer``, "future" strategy, 4 relabelled goals per transition) the
-main source of learning signal; the other settings follow the published HER recipe for Fetch tasks
-(learning rate 1e-3, batch 256, tau 0.05, gamma 0.95).
+pass of the actor and one of the critic (:mod:`models.pushing.library`). Hindsight relabelling (SB3's
+``HerReplayBuffer``, "future" strategy, 4 relabelled goals per transition) turns the block's wanderings into
+lessons about other goals; the other settings follow the published HER recipe for Fetch tasks
+(learning rate 1e-3, tau 0.05, gamma 0.95) except the batch, halved to 128 for this machine's CPU budget.
 
 Training runs in one ``learn`` call with a callback that checkpoints (model with optimizer state, replay
 buffer, JSON state) every ``checkpoint_every`` steps, writing each file under a temporary name and renaming it,
@@ -40,8 +40,8 @@ class SACHyperparameters:
     """Replay capacity [transitions] (the whole run: the task is cheap to remember)."""
     learning_starts: int = 1_000
     """Environment steps collected with random actions before the first gradient step."""
-    batch_size: int = 256
-    """Transitions per gradient step."""
+    batch_size: int = 128
+    """Transitions per gradient step (half the recipe's 256: this machine's CPU budget)."""
     tau: float = 0.05
     """Polyak coefficient of the target critics."""
     gamma: float = PushingConfig().gamma
@@ -66,7 +66,7 @@ class TrainConfig:
     """Seed of the networks, the exploration and the episodes."""
     checkpoint_dir: Path = Path("models/checkpoints/pushing")
     """Where checkpoints go (and are read from with ``resume``)."""
-    checkpoint_every: int = 10_000
+    checkpoint_every: int = 5_000
     """Environment steps between checkpoints."""
     resume: bool = False
     """Continue from the checkpoint in ``checkpoint_dir``."""

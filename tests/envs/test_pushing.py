@@ -49,8 +49,15 @@ def test_block_against_the_edge_holds_the_pusher_back():
     np.testing.assert_allclose(new_pusher, [limit - CONTACT, 0.0])
 
 
-def test_reward_is_zero_at_the_goal_and_minus_one_elsewhere():
+def test_dense_reward_is_minus_the_scaled_distance():
     env = PlanarPushEnv()
+    achieved = np.array([[0.0, 0.0], [0.1, 0.0]])
+    desired = np.array([[0.0, 0.0], [0.1, 0.05]])
+    np.testing.assert_allclose(env.compute_reward(achieved, desired, {}), [0.0, -0.5], atol=1e-7)
+
+
+def test_sparse_reward_is_zero_at_the_goal_and_minus_one_elsewhere():
+    env = PlanarPushEnv(PushingConfig(reward="sparse"))
     achieved = np.array([[0.0, 0.0], [0.0, 0.0]])
     desired = np.array([[0.0, CONFIG.success_radius * 0.5], [0.0, CONFIG.success_radius * 1.5]])
     np.testing.assert_array_equal(env.compute_reward(achieved, desired, {}), [0.0, -1.0])
@@ -63,7 +70,8 @@ def test_step_reward_and_success_follow_the_block():
     np.testing.assert_array_equal(obs["achieved_goal"], env.block.astype(np.float32))
     env.goal = env.block.copy()
     _, reward, terminated, truncated, info = env.step(np.zeros(2))
-    assert (reward, terminated, truncated, info["is_success"]) == (0.0, False, False, True)
+    assert (terminated, truncated, info["is_success"]) == (False, False, True)
+    assert reward == pytest.approx(-CONFIG.reward_scale * np.linalg.norm(env.block - env.goal))
 
 
 def test_episode_truncates_at_the_horizon():
@@ -100,3 +108,5 @@ def test_reset_is_reproducible_from_the_seed():
 def test_config_refuses_a_step_that_could_pass_through_the_block():
     with pytest.raises(TaskError):
         PushingConfig(max_step=0.06)
+    with pytest.raises(TaskError):
+        PushingConfig(reward="shaped")

@@ -17,6 +17,7 @@ from analysis.sweeps.pushing import (
     make_continuous_strategy,
     run_pushing_point,
 )
+from backend.envs.pushing import PushingConfig
 from tests.models.pushing.factories import shipped_random_actor_critic
 
 
@@ -33,7 +34,7 @@ def config(model_dir, **overrides) -> PushingSweepConfig:
 def test_point_is_reproducible_and_counts_queries(model_dir):
     first = run_pushing_point(config(model_dir), "random", 1.0)
     assert first == run_pushing_point(config(model_dir), "random", 1.0)
-    assert first.point.mean_queries == 50.0  # p = 1 asks once at each of the 50 steps (the cap is 1 per state)
+    assert first.point.mean_queries == PushingConfig().horizon  # p = 1 asks once per step (the cap is 1 per state)
     assert run_pushing_point(config(model_dir), "random", 0.0).point.mean_queries == 0.0
 
 
