@@ -92,6 +92,7 @@ class SubStep:
     speed: float  # [m/s]
     lane: int
     crashed: bool
+    on_road: bool
 
 
 @dataclass(frozen=True)
@@ -254,6 +255,7 @@ class InterjectHighwayEnv(HighwayEnv):
                 speed=float(ego.speed),
                 lane=int(ego.lane_index[2]),
                 crashed=bool(ego.crashed),
+                on_road=bool(ego.on_road),
             )
         )
         if self.record_traffic:

@@ -6,6 +6,7 @@ import type { EpisodePage } from "../src/api/types";
 import type { DriveContext } from "../src/drive/boundary";
 import { type Picture, type SocketLike, liveDriveView } from "../src/drive/live";
 import {
+  PROTOCOL_VERSION,
   FrameKind,
   ProtocolError,
   answerMessage,
@@ -22,7 +23,7 @@ const PAGE = PAGES[3] as EpisodePage;
 function frame(kind: number, index: number, step: number, sub = 0, image = [137, 80, 78, 71]): ArrayBuffer {
   const buffer = new ArrayBuffer(12 + image.length);
   const view = new DataView(buffer);
-  view.setUint8(0, 1);
+  view.setUint8(0, PROTOCOL_VERSION);
   view.setUint8(1, kind);
   view.setUint16(2, index);
   view.setUint32(4, step);
@@ -48,8 +49,8 @@ describe("parseFrame", () => {
   it("refuses short frames, other versions and unknown kinds", () => {
     expect(() => parseFrame(new ArrayBuffer(5))).toThrow(ProtocolError);
     const other = frame(0, 0, 0);
-    new DataView(other).setUint8(0, 2);
-    expect(() => parseFrame(other)).toThrow("protocol version 2");
+    new DataView(other).setUint8(0, 9);
+    expect(() => parseFrame(other)).toThrow("protocol version 9");
     expect(() => parseFrame(frame(9, 0, 0))).toThrow("unknown frame kind 9");
   });
 });
@@ -61,7 +62,7 @@ describe("messages", () => {
     );
     expect(() => parseServerMessage("not json")).toThrow(ProtocolError);
     expect(() => parseServerMessage('{"type": "teleport"}')).toThrow("unknown message type teleport");
-    expect(() => parseServerMessage('{"type": "hello", "protocol_version": 2}')).toThrow("protocol version");
+    expect(() => parseServerMessage('{"type": "hello", "protocol_version": 1}')).toThrow("protocol version");
   });
 
   it("builds answers whose id is the query id and whose time never runs backwards", () => {
@@ -142,7 +143,7 @@ class FakeSocket implements SocketLike {
 function hello(overrides: Record<string, unknown> = {}): Record<string, unknown> {
   return {
     type: "hello",
-    protocol_version: 1,
+    protocol_version: 2,
     episode_id: PAGE.episode_id,
     page_id: PAGE.id,
     block_label: "Car A",
@@ -155,6 +156,8 @@ function hello(overrides: Record<string, unknown> = {}): Record<string, unknown>
     step: 0,
     t_s: 0,
     query_timeout_s: null,
+    speed_m_s: 25,
+    lane: 3,
     ...overrides,
   };
 }
@@ -164,8 +167,20 @@ const QUERY = {
   query_id: "q2-0",
   step: 2,
   t_s: 2,
-  left: { side: "left", action: "lane_left", label: "Change to the left lane", preview_frames: 2 },
-  right: { side: "right", action: "slower", label: "Slow down", preview_frames: 2 },
+  left: {
+    side: "left",
+    action: "lane_left",
+    label: "Change to the left lane",
+    preview_frames: 2,
+    outcome: { lane: 2, speed_m_s: 25.0, crashed: false },
+  },
+  right: {
+    side: "right",
+    action: "slower",
+    label: "Slow down",
+    preview_frames: 2,
+    outcome: { lane: 3, speed_m_s: 20.85, crashed: true },
+  },
   timeout_s: null,
 };
 
@@ -235,7 +250,7 @@ describe("liveDriveView", () => {
     const view = mount();
     expect(last().url).toBe(`ws://127.0.0.1:8000/api/v1/participant/episodes/${PAGE.episode_id}/stream`);
     last().open();
-    expect(last().sent).toEqual([{ type: "auth", token: "tok", protocol_version: 1 }]);
+    expect(last().sent).toEqual([{ type: "auth", token: "tok", protocol_version: 2 }]);
     expect(last().binaryType).toBe("arraybuffer");
     last().text(hello());
     expect(await view.resumable).toBe(false);
@@ -260,9 +275,11 @@ describe("liveDriveView", () => {
     last().open();
     last().text(hello());
     view.start();
-    last().text({ type: "action", step: 4, t_s: 4, action: "faster", label: "Speed up" });
+    expect(document.querySelector(".drive-speed")?.textContent).toBe("Speed: 25 m/s (90 km/h)");
+    last().text({ type: "action", step: 4, t_s: 4, action: "faster", label: "Speed up", speed_m_s: 27.6, lane: 1 });
     last().binary(frame(FrameKind.live, 0, 4));
     expect(document.querySelector(".drive-action")?.textContent).toBe("The car: Speed up");
+    expect(document.querySelector(".drive-speed")?.textContent).toBe("Speed: 28 m/s (99 km/h)");
     expect(document.querySelector(".drive-time")?.textContent).toBe("Time left: 16 s");
     last().binary(frame(FrameKind.live, 14, 4));
     expect(document.querySelector(".drive-time")?.textContent).toBe("Time left: 15 s");
@@ -280,6 +297,11 @@ describe("liveDriveView", () => {
     expect(query()?.hidden).toBe(false);
     expect(option("left")?.textContent).toContain("Change to the left lane");
     expect(option("right")?.textContent).toContain("Slow down");
+    expect(option("left")?.textContent).toContain("After 1 s: the second lane from the right, 25 m/s (90 km/h)");
+    expect(option("right")?.textContent).toContain("After 1 s: the rightmost lane, 21 m/s (75 km/h), crashes");
+    expect(option("right")?.getAttribute("aria-label")).toBe(
+      "Right option: Slow down. After 1 s: the rightmost lane, 21 m/s (75 km/h), crashes",
+    );
     expect(option("left")?.disabled).toBe(true);
     document.dispatchEvent(new KeyboardEvent("keydown", { key: "ArrowRight" }));
     expect(last().types()).toEqual(["auth", "start"]); // not before the options are shown

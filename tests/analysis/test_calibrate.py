@@ -37,9 +37,9 @@ def test_calibrate_command_rewrites_the_protocol(tmp_path):
     from pathlib import Path
 
     from backend.server.protocol.loader import load_protocol
-    from tests.models.driving.dev_model import write_dev_model
+    from tests.devmodel import export_development_network
 
-    model_dir = write_dev_model(tmp_path / "dev_model", seed=2)
+    model_dir = export_development_network(tmp_path / "dev_model", seed=2)
     source = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
     protocol = tmp_path / "demo.yaml"
     protocol.write_text(source.read_text().replace("duration_s: 20", "duration_s: 3"))

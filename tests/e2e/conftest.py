@@ -22,7 +22,7 @@ import pytest
 
 from backend.server.db.engine import Database
 from backend.server.settings import PROJECT_ROOT
-from tests.server.devmodel import export_development_network
+from tests.devmodel import export_development_network
 
 ADMIN_TOKEN = "e2e-admin-token-" + "k" * 32
 CHROMIUM = os.environ.get("INTERJECT_E2E_CHROMIUM", "/usr/bin/chromium")

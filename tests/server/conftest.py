@@ -70,7 +70,7 @@ SMALL_STUDY = textwrap.dedent(
 @pytest.fixture(scope="session")
 def dev_model_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A development Q-library artifact (seeded random weights, tests only) for servers that run episodes."""
-    from tests.server.devmodel import export_development_network
+    from tests.devmodel import export_development_network
 
     return export_development_network(tmp_path_factory.mktemp("dev-model"))
 
@@ -118,7 +118,7 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
 
 def make_settings(tmp_path: Path, database_url: str | None = None, **extra: object) -> Settings:
     """Settings of a test app; its episodes (if its lifespan runs) use the development Q-library, one worker."""
-    from tests.server.devmodel import export_development_network
+    from tests.devmodel import export_development_network
 
     model_dir = tmp_path / "dev-model"
     if not model_dir.exists():

@@ -49,6 +49,7 @@ from backend.server.ws.messages import (
     FrameHeader,
     FrameKind,
     HelloMessage,
+    OptionOutcome,
     QueryMessage,
     QueryOption,
     QueryTimeoutMessage,
@@ -193,6 +194,8 @@ class EpisodeRunner:
                 step=resume.step,
                 t_s=resume.t_s,
                 query_timeout_s=access.protocol.query_timeout.timeout_s,
+                speed_m_s=resume.ego.speed_m_s,
+                lane=resume.ego.lane,
             )
         )
         if resume.still is not None:
@@ -258,7 +261,16 @@ class EpisodeRunner:
         """The step's action notice, then its frames at 15 Hz from ``start`` (event-loop clock)."""
         loop = asyncio.get_running_loop()
         action = ACTION_NAMES[out.action]
-        await self.conn.send(ActionMessage(step=out.step, t_s=decision.t_s, action=action, label=ACTION_LABELS[action]))
+        await self.conn.send(
+            ActionMessage(
+                step=out.step,
+                t_s=decision.t_s,
+                action=action,
+                label=ACTION_LABELS[action],
+                speed_m_s=decision.ego.speed_m_s,
+                lane=decision.ego.lane,
+            )
+        )
         for index, image in enumerate(out.frames):
             delay = start + index / FRAME_RATE_HZ - loop.time()
             if delay > 0:
@@ -276,6 +288,11 @@ class EpisodeRunner:
                 action=ACTION_NAMES[action],
                 label=ACTION_LABELS[ACTION_NAMES[action]],
                 preview_frames=len(decision.previews.get(action, [])),
+                outcome=OptionOutcome(
+                    lane=decision.outcomes[action].lane,
+                    speed_m_s=decision.outcomes[action].speed_m_s,
+                    crashed=decision.outcomes[action].crashed,
+                ),
             )
             for side, action in sides.items()
         }

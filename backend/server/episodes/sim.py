@@ -21,8 +21,10 @@ from backend.querying import Decision, RepeatRule, make_discrete_strategy
 from backend.server.episodes.spec import (
     STEP_FRAMES,
     DecisionOut,
+    EgoState,
     EpisodeSpec,
     FrameRow,
+    OptionOutcome,
     ResumeOut,
     StepOut,
     StoredDecision,
@@ -37,22 +39,6 @@ class ReplayMismatchError(RuntimeError):
     """A stored decision differs from the one the replay recomputes (another model, or corrupted data)."""
 
 
-class StudyHighwayEnv(InterjectHighwayEnv):
-    """The study's env: also records whether the ego car is on the road after each sub-step (for ego_frames)."""
-
-    def __init__(self, *args: object, **kwargs: object) -> None:
-        self.on_road: list[bool] = []
-        super().__init__(*args, **kwargs)
-
-    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
-        self.on_road = []
-        return super().step(action)
-
-    def _after_substep(self) -> None:
-        super()._after_substep()
-        self.on_road.append(bool(self.vehicle.on_road))
-
-
 def hypothesis_library(network: TaskConditionedMLP, seed: int, count: int) -> BoundLibrary:
     """The robot's library: ``count`` tasks drawn from the task prior with ``seed``, bound to the network."""
     tasks = sample_tasks(np.random.default_rng(seed), count)
@@ -64,7 +50,7 @@ class EpisodeSim:
 
     def __init__(self, spec: EpisodeSpec, network: TaskConditionedMLP) -> None:
         self.spec = spec
-        self.env = StudyHighwayEnv(
+        self.env = InterjectHighwayEnv(
             config={"duration": spec.duration_s},
             render_mode="rgb_array" if spec.render else None,
             fast=spec.fast_road,
@@ -93,6 +79,11 @@ class EpisodeSim:
         return float(self.env.time)
 
     @property
+    def ego(self) -> EgoState:
+        vehicle = self.env.vehicle
+        return EgoState(speed_m_s=float(vehicle.speed), lane=int(vehicle.lane_index[2]))
+
+    @property
     def frame_size(self) -> tuple[int, int]:
         return int(self.env.config["screen_width"]), int(self.env.config["screen_height"])
 
@@ -119,12 +110,26 @@ class EpisodeSim:
             belief = copy.deepcopy(self.agent.belief)
             belief.update(decision.option_q[:, chosen], decision.option_q[:, 1 - chosen], self.agent.beta)
             belief_after[(a, b)[chosen]] = belief.posterior().tolist()
-        clips = {}
-        if previews and self.spec.render:
-            clips = {action: self.encoder.encode_all(self.env.preview(action).frames) for action in (a, b)}
-        return self._out(decision, belief_before, left, right, belief_after, clips)
+        clips: dict[int, list[bytes]] = {}
+        outcomes: dict[int, OptionOutcome] = {}
+        if previews:  # a replay (previews=False) never shows the query, so it skips the rollouts
+            for action in (a, b):
+                preview = self.env.preview(action)
+                last = preview.substeps[-1]
+                outcomes[action] = OptionOutcome(lane=last.lane, speed_m_s=last.speed, crashed=preview.crashed)
+                if self.spec.render:
+                    clips[action] = self.encoder.encode_all(preview.frames)
+        return self._out(
+            decision,
+            belief_before,
+            left_action=left,
+            right_action=right,
+            belief_after=belief_after,
+            previews=clips,
+            outcomes=outcomes,
+        )
 
-    def _out(self, decision: Decision, belief_before: list[float], *query: object) -> DecisionOut:
+    def _out(self, decision: Decision, belief_before: list[float], **query: object) -> DecisionOut:
         pair = tuple(int(x) for x in decision.pair) if decision.pair is not None else None
         return DecisionOut(
             self.step_index,
@@ -136,7 +141,8 @@ class EpisodeSim:
             float(decision.value),
             np.asarray(decision.scores, dtype=float).tolist(),
             belief_before,
-            *query,  # type: ignore[arg-type]
+            self.ego,
+            **query,  # type: ignore[arg-type]
         )
 
     def answer(self, chosen_action: int) -> None:
@@ -166,6 +172,7 @@ class EpisodeSim:
             float(decision.value),
             np.asarray(decision.scores, dtype=float).tolist(),
             belief,
+            self.ego,
         )
 
     # -- stepping -------------------------------------------------------------------------------------------
@@ -189,9 +196,9 @@ class EpisodeSim:
                 lane_index=sub.lane,
                 action=int(action),
                 crashed=sub.crashed,
-                on_road=on_road,
+                on_road=sub.on_road,
             )
-            for k, (sub, on_road) in enumerate(zip(env.substeps, env.on_road, strict=True))
+            for k, sub in enumerate(env.substeps)
         ]
         step = self.step_index
         self.step_index += 1
@@ -237,4 +244,6 @@ class EpisodeSim:
             rows += self.execute(out.action, frames=False).rows
             if self.ended is not None:
                 break
-        return ResumeOut(self.step_index, self.sub_index, self.t_s, rows, self.still(), self.ended, self.frame_size)
+        return ResumeOut(
+            self.step_index, self.sub_index, self.t_s, rows, self.still(), self.ended, self.frame_size, self.ego
+        )

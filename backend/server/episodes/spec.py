@@ -46,6 +46,24 @@ class StoredDecision:
 
 
 @dataclass(frozen=True)
+class EgoState:
+    """The ego car at one instant, as the browser shows it (speed) and a participant judges it (lane)."""
+
+    speed_m_s: float
+    lane: int
+    """Lane index, 0 = leftmost."""
+
+
+@dataclass(frozen=True)
+class OptionOutcome:
+    """Where one query option's preview rollout (one simulated second) leaves the ego car: the clip's last frame."""
+
+    lane: int
+    speed_m_s: float
+    crashed: bool
+
+
+@dataclass(frozen=True)
 class DecisionOut:
     """A decision made by the worker's agent, with what the database and the browser need."""
 
@@ -58,6 +76,8 @@ class DecisionOut:
     value: float
     scores: list
     belief_before: list[float]
+    ego: EgoState
+    """The ego car where the decision is taken (the state its action or question starts from)."""
     left_action: int | None = None
     right_action: int | None = None
     belief_after: dict[int, list[float]] = field(default_factory=dict)
@@ -65,6 +85,8 @@ class DecisionOut:
     commit an answer without a round trip to the worker)."""
     previews: dict[int, list[bytes]] = field(default_factory=dict)
     """For a query: the encoded preview clip of each option, keyed by action."""
+    outcomes: dict[int, OptionOutcome] = field(default_factory=dict)
+    """For a query: where each option's preview rollout ends, keyed by action (also without rendering)."""
 
 
 @dataclass(frozen=True)
@@ -108,3 +130,4 @@ class ResumeOut:
     still: bytes | None
     ended: str | None
     frame_size: tuple[int, int]
+    ego: EgoState

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, Stri
 
 from backend.server.schemas import ClientEventKind
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 SCHEMA_PATH = Path(__file__).resolve().parent / "stream.schema.json"
 
 ActionName = Literal["lane_left", "idle", "lane_right", "faster", "slower"]
@@ -69,7 +69,7 @@ class AuthMessage(_ClientModel):
 
     type: Literal["auth"]
     token: Annotated[str, Field(min_length=1, max_length=200)]
-    protocol_version: Literal[1] = Field(PROTOCOL_VERSION, description="The message schema the client speaks.")
+    protocol_version: Literal[2] = Field(PROTOCOL_VERSION, description="The message schema the client speaks.")
 
 
 class StartMessage(_ClientModel):
@@ -131,6 +131,8 @@ class HelloMessage(BaseModel):
     step: int = Field(description="Decision step the drive continues from (0 at the start).")
     t_s: float = Field(description="Simulated time the drive continues from [s].")
     query_timeout_s: float | None = Field(description="How long a question waits for an answer [s]; none: no limit.")
+    speed_m_s: float = Field(description="The car's speed where the drive continues from [m/s].")
+    lane: int = Field(description="The car's lane where the drive continues from (0 = leftmost).")
 
 
 class ActionMessage(BaseModel):
@@ -141,6 +143,16 @@ class ActionMessage(BaseModel):
     t_s: float = Field(description="Simulated time of the decision [s].")
     action: ActionName
     label: str
+    speed_m_s: float = Field(description="The car's speed at the decision, before the step's frames [m/s].")
+    lane: int = Field(description="The car's lane at the decision (0 = leftmost).")
+
+
+class OptionOutcome(BaseModel):
+    """Where the option's preview clip (one simulated second from the question's state) leaves the car."""
+
+    lane: int = Field(description="The car's lane at the clip's last frame (0 = leftmost).")
+    speed_m_s: float = Field(description="The car's speed at the clip's last frame [m/s].")
+    crashed: bool = Field(description="The car crashed during the clip.")
 
 
 class QueryOption(BaseModel):
@@ -148,6 +160,7 @@ class QueryOption(BaseModel):
     action: ActionName
     label: str
     preview_frames: int = Field(description="Binary preview frames that follow for this side.")
+    outcome: OptionOutcome
 
 
 class QueryMessage(BaseModel):

@@ -1,11 +1,12 @@
 // The live drive view over the episode WebSocket (messages in ./protocol.ts, the server's side in
 // backend/server/episodes/runner.py): the stream drawn on a canvas as its frames arrive (15 per simulated
-// second, paced by the server), time left and the car's last action; when the car asks, both options with
+// second, paced by the server), time left, the car's speed and its last action; when the car asks, both options with
 // their labels and preview clips side by side, answered by click or the left/right arrow keys with the time
 // to answer; a lost connection says so, reconnects by itself and resumes the drive where the server left it.
 import { eventId } from "../participant/events";
 import { h } from "../ui/dom";
 import type { DriveContext, DriveView } from "./boundary";
+import { outcomeText, speedText } from "./labels";
 import {
   type AnswerMessage,
   type ClientMessage,
@@ -86,6 +87,7 @@ interface OptionView {
   button: HTMLButtonElement;
   canvas: HTMLCanvasElement;
   label: HTMLElement;
+  outcome: HTMLElement;
 }
 
 export function liveDriveView(context: DriveContext, options: LiveOptions = {}): DriveView {
@@ -107,20 +109,23 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
   });
   const overlay = h("div", { class: "drive-overlay", hidden: true });
   const timeLeft = h("span", { class: "drive-time" });
+  const speed = h("span", { class: "drive-speed" });
   const lastAction = h("span", { class: "drive-action" });
   const state = h("p", { class: "drive-state", role: "status", "aria-live": "polite" }, "Connecting to the car…");
   const option = (side: Side): OptionView => {
     const preview = h("canvas", { class: "preview-canvas", width: 600, height: 150, "aria-hidden": "true" });
     const label = h("span", { class: "option-label" });
+    const outcome = h("span", { class: "option-outcome" });
     const key = side === "left" ? "←" : "→";
     const button = h(
       "button",
       { type: "button", class: `option option-${side}`, "data-side": side, disabled: true },
       preview,
       label,
+      outcome,
       h("span", { class: "option-key" }, h("kbd", {}, key), side === "left" ? " left arrow" : " right arrow"),
     );
-    return { button, canvas: preview, label };
+    return { button, canvas: preview, label, outcome };
   };
   const sides: Record<Side, OptionView> = { left: option("left"), right: option("right") };
   const queryTitle = h("h2", { id: `query-title-${page.episode_id}` }, "Which do you prefer?");
@@ -135,7 +140,7 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
   const element = h(
     "div",
     { class: "drive-host", "data-episode": page.episode_id },
-    h("div", { class: "drive-bar" }, timeLeft, lastAction),
+    h("div", { class: "drive-bar" }, timeLeft, speed, lastAction),
     h("div", { class: "drive-stage" }, canvas, overlay),
     state,
     queryPanel,
@@ -166,6 +171,9 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
   const showOverlay = (text: string | null): void => {
     overlay.hidden = text === null;
     overlay.textContent = text ?? "";
+  };
+  const showSpeed = (speedMS: number): void => {
+    speed.textContent = `Speed: ${speedText(speedMS)}`;
   };
   const showTime = (t: number): void => {
     const left = Math.max(0, Math.ceil(duration - t - 1e-6));
@@ -254,7 +262,9 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
     for (const side of ["left", "right"] as const) {
       const view = sides[side];
       view.label.textContent = message[side].label;
-      view.button.setAttribute("aria-label", `${side === "left" ? "Left" : "Right"} option: ${message[side].label}`);
+      view.outcome.textContent = outcomeText(message[side].outcome);
+      const name = `${side === "left" ? "Left" : "Right"} option: ${message[side].label}`;
+      view.button.setAttribute("aria-label", `${name}. ${view.outcome.textContent}`);
       view.button.removeAttribute("aria-pressed");
       view.button.disabled = true;
     }
@@ -306,6 +316,7 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
         canvas.width = message.frame.width;
         canvas.height = message.frame.height;
         showTime(message.t_s);
+        showSpeed(message.speed_m_s);
         showOverlay(null);
         if (attempts > 0) {
           send({ type: "event", event_id: eventId(), kind: "reconnect", client_time_ms: now(), detail: { attempts } });
@@ -324,6 +335,7 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
       case "action":
         stepTime = message.t_s;
         lastAction.textContent = `The car: ${message.label}`;
+        showSpeed(message.speed_m_s);
         if (query !== null && query.answer !== null) closeQuery();
         return;
       case "query":

@@ -15,6 +15,16 @@ export interface components {
             action: "lane_left" | "idle" | "lane_right" | "faster" | "slower";
             /** Label */
             label: string;
+            /**
+             * Lane
+             * @description The car's lane at the decision (0 = leftmost).
+             */
+            lane: number;
+            /**
+             * Speed M S
+             * @description The car's speed at the decision, before the step's frames [m/s].
+             */
+            speed_m_s: number;
             /** Step */
             step: number;
             /**
@@ -97,10 +107,10 @@ export interface components {
             /**
              * Protocol Version
              * @description The message schema the client speaks.
-             * @default 1
+             * @default 2
              * @constant
              */
-            protocol_version: 1;
+            protocol_version: 2;
             /** Token */
             token: string;
             /**
@@ -265,11 +275,16 @@ export interface components {
             frame: components["schemas"]["FrameFormat"];
             /** Is Practice */
             is_practice: boolean;
+            /**
+             * Lane
+             * @description The car's lane where the drive continues from (0 = leftmost).
+             */
+            lane: number;
             /** Page Id */
             page_id: string;
             /**
              * Protocol Version
-             * @default 1
+             * @default 2
              */
             protocol_version: number;
             /**
@@ -282,6 +297,11 @@ export interface components {
              * @description The drive continues where a previous connection left it.
              */
             resumed: boolean;
+            /**
+             * Speed M S
+             * @description The car's speed where the drive continues from [m/s].
+             */
+            speed_m_s: number;
             /**
              * Step
              * @description Decision step the drive continues from (0 at the start).
@@ -297,6 +317,27 @@ export interface components {
              * @enum {string}
              */
             type: "hello";
+        };
+        /**
+         * OptionOutcome
+         * @description Where the option's preview clip (one simulated second from the question's state) leaves the car.
+         */
+        OptionOutcome: {
+            /**
+             * Crashed
+             * @description The car crashed during the clip.
+             */
+            crashed: boolean;
+            /**
+             * Lane
+             * @description The car's lane at the clip's last frame (0 = leftmost).
+             */
+            lane: number;
+            /**
+             * Speed M S
+             * @description The car's speed at the clip's last frame [m/s].
+             */
+            speed_m_s: number;
         };
         /**
          * QueryMessage
@@ -334,6 +375,7 @@ export interface components {
             action: "lane_left" | "idle" | "lane_right" | "faster" | "slower";
             /** Label */
             label: string;
+            outcome: components["schemas"]["OptionOutcome"];
             /**
              * Preview Frames
              * @description Binary preview frames that follow for this side.

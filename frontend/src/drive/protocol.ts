@@ -16,7 +16,7 @@ export type EventMessage = Schemas["EventMessage"];
 export type EpisodeEndMessage = Schemas["EpisodeEndMessage"];
 export type Side = QueryOption["side"];
 
-export const PROTOCOL_VERSION = 1;
+export const PROTOCOL_VERSION = 2;
 export const FRAME_HEADER_BYTES = 12;
 
 /** What a binary frame shows (the schema's x-frame-kinds). */

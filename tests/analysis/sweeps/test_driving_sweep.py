@@ -10,12 +10,12 @@ import sys
 import pytest
 
 from analysis.sweeps.driving import DRIVING_CSV_COLUMNS, DrivingSweepConfig, run_driving_point
-from tests.models.driving.dev_model import write_dev_model
+from tests.devmodel import export_development_network
 
 
 @pytest.fixture(scope="module")
 def dev_model_dir(tmp_path_factory):
-    return write_dev_model(tmp_path_factory.mktemp("dev_model"), seed=0, hidden=32)
+    return export_development_network(tmp_path_factory.mktemp("dev_model"), seed=0, hidden=32)
 
 
 def config(model_dir, **overrides) -> DrivingSweepConfig:

@@ -11,12 +11,12 @@ from backend.envs.highway import InterjectHighwayEnv, task_reward
 from backend.envs.tasks import sample_tasks
 from models.driving.artifact import load_network
 from models.driving.evaluate import EvaluationConfig, drive_greedy, evaluate, write_evaluation
-from tests.models.driving.dev_model import write_dev_model
+from tests.devmodel import export_development_network
 
 
 @pytest.fixture(scope="module")
 def dev_model_dir(tmp_path_factory):
-    return write_dev_model(tmp_path_factory.mktemp("dev_model"), seed=1, hidden=16)
+    return export_development_network(tmp_path_factory.mktemp("dev_model"), seed=1, hidden=16)
 
 
 def test_specificity_matrix_scores_each_trajectory_under_every_task(dev_model_dir, tmp_path):

@@ -11,7 +11,7 @@ from backend.envs.frames import decode
 from backend.server.episodes.sim import EpisodeSim, ReplayMismatchError
 from backend.server.episodes.spec import STEP_FRAMES, EpisodeSpec, StoredDecision
 from backend.server.ws.messages import FrameHeader, FrameKind
-from tests.server.devmodel import development_network
+from tests.devmodel import development_network
 from tests.server.episodes.offline import run_offline
 
 NETWORK = development_network()
@@ -134,3 +134,28 @@ def test_live_frames_and_previews_are_encoded_pictures():
     header, image = FrameHeader.unpack(FrameHeader(FrameKind.LIVE, 14, out.step).pack(out.frames[-1]))
     assert (header.kind, header.index, header.step) == (FrameKind.LIVE, 14, 0)
     assert decode(image).shape == (height, width, 3)
+
+
+def test_each_option_outcome_is_where_executing_that_option_leaves_the_car():
+    decision = EpisodeSim(spec(parameter=1.0), NETWORK).decide()
+    assert decision.kind == "query"
+    assert set(decision.outcomes) == set(decision.pair)
+    for action in decision.pair:
+        executed = EpisodeSim(spec(parameter=1.0), NETWORK)
+        executed.decide(previews=False)
+        last = executed.execute(action, frames=False).rows[-1]
+        outcome = decision.outcomes[action]
+        assert (outcome.lane, outcome.speed_m_s, outcome.crashed) == (last.lane_index, last.speed_m_s, last.crashed)
+    assert EpisodeSim(spec(parameter=1.0), NETWORK).decide(previews=False).outcomes == {}
+
+
+def test_a_decision_carries_the_ego_state_it_starts_from():
+    sim = EpisodeSim(spec(parameter=0.0), NETWORK)
+    first = sim.decide()
+    assert first.ego.speed_m_s == sim.env.unwrapped.vehicle.speed
+    rows = sim.execute(first.action, frames=False).rows
+    assert all(row.on_road for row in rows)
+    second = sim.decide()
+    assert (second.ego.speed_m_s, second.ego.lane) == (rows[-1].speed_m_s, rows[-1].lane_index)
+    resume = EpisodeSim(spec(parameter=0.0), NETWORK).replay([StoredDecision(0, 0, "act", first.action)])
+    assert resume.ego == second.ego

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from backend.server.episodes.workers import WorkerError, WorkerPool
-from tests.server.devmodel import development_network
+from tests.devmodel import development_network
 from tests.server.episodes.offline import run_offline
 from tests.server.episodes.test_sim import spec
 

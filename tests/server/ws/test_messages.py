@@ -8,6 +8,7 @@ from pydantic import ValidationError
 from backend.server.ws.messages import (
     CLIENT_MESSAGE,
     FRAME_HEADER,
+    PROTOCOL_VERSION,
     SCHEMA_PATH,
     AnswerMessage,
     FrameHeader,
@@ -27,7 +28,7 @@ def test_committed_json_schema_is_current():
 def test_frame_header_round_trip_and_layout():
     message = FrameHeader(FrameKind.PREVIEW_RIGHT, 14, 70000, 3).pack(b"\x89PNG")
     assert FRAME_HEADER.size == 12
-    assert message[:2] == bytes([1, 2])
+    assert message[:2] == bytes([PROTOCOL_VERSION, 2])
     header, image = FrameHeader.unpack(message)
     assert header == FrameHeader(FrameKind.PREVIEW_RIGHT, 14, 70000, 3)
     assert image == b"\x89PNG"
@@ -51,6 +52,7 @@ def test_client_messages_parse_strictly():
         '{"type": "start", "extra": 1}',
         '{"type": "shout"}',
         '{"type": "auth", "token": ""}',
+        '{"type": "auth", "token": "t", "protocol_version": 1}',  # an old client is refused, not misread
     ]
     for text in bad:
         with pytest.raises(ValidationError):

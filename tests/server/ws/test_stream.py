@@ -187,6 +187,25 @@ def test_whole_participants_over_http_and_websocket_are_stored_exactly_once(driv
                 assert query.response_time_ms == 250.0
                 assert np.isclose(sum(query.belief_after), 1.0) and query.belief_after != query.belief_before
         _assert_belief_carries_over_within_blocks(session, episodes)
+    for episode_id, result in by_episode.items():
+        _assert_speeds_and_outcomes_are_the_stored_kinematics(drive_server, episode_id, result)
+
+
+def _assert_speeds_and_outcomes_are_the_stored_kinematics(server: LiveServer, episode_id: str, result: Drive) -> None:
+    """``action`` carries the car's state at the decision (the last frame of the step before); every option's
+    outcome is a lane and a plausible speed; ``hello`` carries the state the drive starts from."""
+    rows = {row.frame_index: row for row in _frame_rows(server, episode_id)}
+    actions = [m for m in result.texts if m["type"] == "action"]
+    assert [m["step"] for m in actions] == [0, 1, 2, 3]
+    assert (result.hello["speed_m_s"], result.hello["lane"]) == (actions[0]["speed_m_s"], actions[0]["lane"])
+    for message in actions[1:]:
+        before = rows[message["step"] * 15 - 1]
+        assert (message["speed_m_s"], message["lane"]) == (before.speed_m_s, before.lane_index)
+    for query in (m for m in result.texts if m["type"] == "query"):
+        for side in ("left", "right"):
+            outcome = query[side]["outcome"]
+            assert outcome["lane"] in range(4) and 10 <= outcome["speed_m_s"] <= 40
+            assert isinstance(outcome["crashed"], bool)
 
 
 def _assert_belief_carries_over_within_blocks(session, episodes: list[Episode]) -> None:
