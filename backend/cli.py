@@ -20,6 +20,8 @@ train_app = typer.Typer(
 app.add_typer(train_app, name="train")
 protocol_app = typer.Typer(help="Study protocols: check a file, print the JSON Schema.", no_args_is_help=True)
 app.add_typer(protocol_app, name="protocol")
+db_app = typer.Typer(help="The study database: migrations (Alembic).", no_args_is_help=True)
+app.add_typer(db_app, name="db")
 
 
 @sweep_app.command("gridworld")
@@ -315,6 +317,26 @@ def protocol_schema(
     from backend.server.commands import print_protocol_schema
 
     print_protocol_schema(out)
+
+
+@db_app.command("upgrade")
+def db_upgrade(
+    db: Annotated[str | None, typer.Option(help="Database URL (default: INTERJECT_DATABASE_URL or SQLite).")] = None,
+) -> None:
+    """Migrate the database to the newest schema (deployments run this once before the app instances start)."""
+    from backend.server.commands import upgrade_database_command
+
+    upgrade_database_command(db)
+
+
+@db_app.command("current")
+def db_current(
+    db: Annotated[str | None, typer.Option(help="Database URL (default: INTERJECT_DATABASE_URL or SQLite).")] = None,
+) -> None:
+    """Print the database's schema revision and the newest one shipped (exit 1 when they differ)."""
+    from backend.server.commands import current_database_command
+
+    raise typer.Exit(current_database_command(db))
 
 
 @app.command("serve")

@@ -7,6 +7,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.routing import APIRoute
+from sqlalchemy.exc import IntegrityError
 
 from backend.server.db.engine import Database
 from backend.server.db.migrate import upgrade_database
@@ -26,6 +27,21 @@ def _operation_id(route: APIRoute) -> str:
     return route.name
 
 
+def _register(db: Database, loaded: LoadedProtocol) -> None:
+    """Register the protocol's study; instances starting together on a fresh database may both insert it.
+
+    The loser's insert fails on the unique slug once the winner commits; its second try finds the row.
+    """
+    for attempt in range(2):
+        try:
+            with db.session(write=True) as session:
+                register_study(session, loaded)
+            return
+        except IntegrityError:
+            if attempt:
+                raise
+
+
 def create_app(settings: Settings | None = None, loaded: LoadedProtocol | None = None) -> FastAPI:
     """Migrate the database, register the protocol's study and return the app (raises on any setup problem)."""
     settings = settings or Settings()
@@ -33,8 +49,7 @@ def create_app(settings: Settings | None = None, loaded: LoadedProtocol | None =
     admin_token, _ = settings.ensure_admin_token()
     db = Database(settings.resolved_database_url, busy_timeout_s=settings.sqlite_busy_timeout_s)
     upgrade_database(db.engine)
-    with db.session(write=True) as session:
-        register_study(session, loaded)
+    _register(db, loaded)
 
     episodes = EpisodeService(settings)
 

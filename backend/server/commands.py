@@ -37,6 +37,40 @@ def print_protocol_schema(out: Path | None) -> None:
         out.write_text(text, encoding="utf-8")
 
 
+def _database_url(db: str | None) -> str:
+    """The URL given, else the settings' (INTERJECT_DATABASE_URL, or the SQLite default), normalised."""
+    from backend.server.settings import Settings
+
+    settings = Settings(database_url=db) if db is not None else Settings()
+    return settings.resolved_database_url
+
+
+def upgrade_database_command(db: str | None) -> None:
+    """``interject db upgrade``: migrate, and say from which revision to which."""
+    from backend.server.db.migrate import upgrade_url
+
+    before, after = upgrade_url(_database_url(db))
+    if before == after:
+        typer.echo(f"database at revision {after}: up to date")
+    else:
+        typer.echo(f"database migrated from revision {before or '(empty)'} to {after}")
+
+
+def current_database_command(db: str | None) -> int:
+    """``interject db current``: 0 when the database is at the newest revision, else 1."""
+    from backend.server.db.engine import make_engine
+    from backend.server.db.migrate import current_revision, head_revision
+
+    engine = make_engine(_database_url(db))
+    try:
+        current = current_revision(engine)
+    finally:
+        engine.dispose()
+    head = head_revision()
+    typer.echo(f"database revision {current or '(empty)'}; newest shipped {head}")
+    return 0 if current == head else 1
+
+
 def _fail(message: str) -> typer.Exit:
     typer.echo(f"interject serve: {message}", err=True)
     return typer.Exit(2)

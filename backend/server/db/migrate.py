@@ -40,3 +40,21 @@ def current_revision(engine: Engine) -> str | None:
 def head_revision() -> str | None:
     """The newest revision shipped."""
     return ScriptDirectory.from_config(alembic_config()).get_current_head()
+
+
+def upgrade_url(url: str) -> tuple[str | None, str | None]:
+    """Migrate the database at ``url`` to the newest schema; returns (revision before, revision after).
+
+    What ``interject db upgrade`` runs (a deployment's one-shot migration step before the app starts). Safe
+    to run while instances start: on PostgreSQL an advisory lock lets one migrate at a time, and the others
+    then find nothing to do.
+    """
+    from backend.server.db.engine import make_engine
+
+    engine = make_engine(url)
+    try:
+        before = current_revision(engine)
+        upgrade_database(engine)
+        return before, current_revision(engine)
+    finally:
+        engine.dispose()

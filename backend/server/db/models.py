@@ -67,6 +67,12 @@ class QueryStatus(enum.StrEnum):
     TIMED_OUT = "timed_out"
 
 
+class LeaseEventKind(enum.StrEnum):
+    CLAIM = "claim"
+    RENEW = "renew"
+    RELEASE = "release"
+
+
 class ScreenSide(enum.StrEnum):
     LEFT = "left"
     RIGHT = "right"
@@ -202,6 +208,28 @@ class Episode(Base):
     model_sha256: Mapped[str | None] = mapped_column(String(64), comment="sha256 of the Q-network weights used.")
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="First start [UTC].")
     completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="End [UTC].")
+
+
+class EpisodeLeaseEvent(Base):
+    """Append-only history of episode leases: who held which episode when (server instances, not participants).
+
+    Every claim, renewal and release is a new row stamped with the database's clock, so the tenures of
+    different owners can be checked afterwards never to overlap (tests/deploy/test_scale.py does).
+    """
+
+    __tablename__ = "episode_lease_events"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, comment="Row id (increases with time).")
+    episode_id: Mapped[int] = mapped_column(ForeignKey("episodes.id"), index=True, comment="Episode.")
+    owner: Mapped[str] = mapped_column(String(64), comment="Server process (host:pid:random) holding the lease.")
+    attempt: Mapped[int] = mapped_column(Integer, comment="The episode's attempt number during this tenure.")
+    kind: Mapped[LeaseEventKind] = mapped_column(
+        _enum(LeaseEventKind, "lease_event_kind"), comment="claim, renew or release."
+    )
+    at: Mapped[datetime] = mapped_column(UTCDateTime, comment="When it happened, by the database's clock [UTC].")
+    expires_at: Mapped[datetime | None] = mapped_column(
+        UTCDateTime, comment="End of the lease after a claim or renewal [UTC]; empty for a release."
+    )
 
 
 class EgoFrame(Base):

@@ -20,6 +20,7 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 from backend.server.db.base import utcnow
 from backend.server.db.models import EpisodeStatus
 from backend.server.episodes import store
+from backend.server.episodes.lease import LeaseLostError
 from backend.server.episodes.service import EpisodeService
 from backend.server.episodes.spec import STEP_FRAMES, DecisionOut, ResumeOut, StepOut
 from backend.server.episodes.store import EpisodeAccess
@@ -138,14 +139,13 @@ class EpisodeRunner:
                 self.state.protocols,
                 episode_id,
                 self.service.owner,
-                utcnow(),
                 self.settings.episode_lease_s,
                 self.service.model_sha256,
                 self.settings.fast_road,
             )
             try:
                 handle, resume = await self.service.pool.open(spec, history)
-                await asyncio.to_thread(store.store_frames, self.db, episode_id, resume.rows)
+                await asyncio.to_thread(store.store_frames, self.db, episode_id, self.service.owner, resume.rows)
                 await self._hello(resume, resumed=bool(history) or attempts > 1)
                 self._tasks = [
                     asyncio.create_task(self._drive(handle, resume)),
@@ -206,9 +206,7 @@ class EpisodeRunner:
         while True:
             await asyncio.sleep(interval)
             lease_s = self.settings.episode_lease_s
-            held = await asyncio.to_thread(
-                store.renew, self.db, self.access.episode_id, self.service.owner, utcnow(), lease_s
-            )
+            held = await asyncio.to_thread(store.renew, self.db, self.access.episode_id, self.service.owner, lease_s)
             if not held and not self._ending:  # finishing the episode clears the lease itself
                 raise ConflictError("another connection runs this drive now", code="episode_busy")
 
@@ -226,7 +224,9 @@ class EpisodeRunner:
         next_frame_at = loop.time()
         while True:
             decision = pending
-            decision_id = await asyncio.to_thread(store.store_decision, self.db, episode_id, decision, utcnow())
+            decision_id = await asyncio.to_thread(
+                store.store_decision, self.db, episode_id, self.service.owner, decision, utcnow()
+            )
             if decision.kind == "query":
                 if playback is not None:
                     await playback
@@ -250,7 +250,7 @@ class EpisodeRunner:
             next_frame_at = max(next_frame_at, loop.time())
             playback = asyncio.create_task(self._play(decision, out, next_frame_at))
             next_frame_at += len(out.frames) / FRAME_RATE_HZ
-            await asyncio.to_thread(store.store_frames, self.db, episode_id, out.rows)
+            await asyncio.to_thread(store.store_frames, self.db, episode_id, self.service.owner, out.rows)
             if out.ended is not None:
                 await playback
                 await self._end(out.ended, out.rows[-1].t_s if out.rows else decision.t_s)
@@ -280,7 +280,8 @@ class EpisodeRunner:
     async def _ask(self, handle: SimHandle, decision: DecisionOut, decision_id: int) -> int | DecisionOut | None:
         """Show the query and wait: the chosen action, the forced decision after a timeout, or None (abandoned)."""
         episode_id = self.access.episode_id
-        await asyncio.to_thread(store.open_query, self.db, episode_id, decision_id, decision, utcnow())
+        owner = self.service.owner
+        await asyncio.to_thread(store.open_query, self.db, episode_id, owner, decision_id, decision, utcnow())
         sides = {"left": decision.left_action, "right": decision.right_action}
         options = {
             side: QueryOption(
@@ -323,7 +324,7 @@ class EpisodeRunner:
                 abandon = self.access.protocol.query_timeout.on_timeout == "abandon_episode"
                 forced = None if abandon else await handle.timeout()
                 await asyncio.to_thread(
-                    store.time_out_query, self.db, episode_id, decision.step, decision.sub, forced, utcnow()
+                    store.time_out_query, self.db, episode_id, owner, decision.step, decision.sub, forced, utcnow()
                 )
             await self.conn.send(QueryTimeoutMessage(query_id=qid))
             if abandon:
@@ -336,7 +337,9 @@ class EpisodeRunner:
     async def _end(self, reason: str, t_s: float, status: EpisodeStatus = EpisodeStatus.COMPLETED) -> None:
         episode_id = self.access.episode_id
         self._ending = True
-        next_page = await asyncio.to_thread(store.finish, self.db, self.state.protocols, episode_id, status, utcnow())
+        next_page = await asyncio.to_thread(
+            store.finish, self.db, self.state.protocols, episode_id, self.service.owner, status, utcnow()
+        )
         asked, answered = await asyncio.to_thread(store.counts, self.db, episode_id)
         await self.conn.send(
             EpisodeEndMessage(
@@ -381,6 +384,7 @@ class EpisodeRunner:
                     store.commit_answer,
                     self.db,
                     self.access.episode_id,
+                    self.service.owner,
                     step,
                     sub,
                     message.side,
@@ -389,6 +393,8 @@ class EpisodeRunner:
                     current.belief_after if is_open else None,
                     utcnow(),
                 )
+            except LeaseLostError:
+                raise  # not ours any more: close, and the browser reconnects to whoever runs it now
             except ConflictError as exc:
                 await self._refuse(exc)
                 return

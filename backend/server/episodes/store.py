@@ -1,7 +1,9 @@
 """The episode tables, as the runner writes them: leases, decisions, queries, answers, ego frames, events.
 
 Blocking SQLAlchemy calls, run off the event loop (``asyncio.to_thread``). Each function is one
-transaction; an answer is committed before the runner acknowledges it. Writes are idempotent where a
+transaction; an answer is committed before the runner acknowledges it. Every write of a running episode
+names its lease ``owner`` and first holds the lease in the same transaction (:mod:`.lease`), so a process
+that lost the episode to another one cannot write to it any more. Writes are idempotent where a
 retry or a resumed episode can repeat them: a decision is keyed by (episode, step, sub), a query by its
 decision, ego frames by their index, an answer by the query (same answer again: a duplicate; another
 answer: a conflict).
@@ -10,9 +12,9 @@ answer: a conflict).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import datetime
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.server.db.engine import Database
@@ -28,6 +30,7 @@ from backend.server.db.models import (
     QueryStatus,
     ScreenSide,
 )
+from backend.server.episodes import lease
 from backend.server.episodes.spec import DecisionOut, EpisodeSpec, FrameRow, StoredDecision
 from backend.server.errors import AuthenticationError, ConflictError
 from backend.server.protocol import Condition, Protocol
@@ -86,7 +89,6 @@ def claim(
     cache: ProtocolCache,
     episode_id: int,
     owner: str,
-    now: datetime,
     lease_s: float,
     model_sha256: str,
     fast_road: bool,
@@ -94,14 +96,13 @@ def claim(
     """Take the episode's lease and return its spec, its stored decisions and the attempt number.
 
     A lease held by another owner that has not expired refuses the claim (409 ``episode_busy``): one
-    process runs an episode at a time. The first claim stamps the hypothesis library and model on the row;
-    later claims must find the same model (a replay with other weights would not be the same episode).
+    process runs an episode at a time (:func:`.lease.acquire`). The first claim stamps the hypothesis
+    library and model on the row; later claims must find the same model (a replay with other weights would
+    not be the same episode). A refused claim changes nothing.
     """
     with db.session(write=True) as session:
-        episode = session.scalars(select(Episode).where(Episode.id == episode_id).with_for_update()).one()
-        if episode.lease_owner not in (None, owner) and episode.lease_expires_at and episode.lease_expires_at > now:
-            wait = (episode.lease_expires_at - now).total_seconds()
-            raise ConflictError(f"the drive is open in another connection; retry in {wait:.0f} s", code="episode_busy")
+        claimed = lease.acquire(session, episode_id, owner, lease_s)
+        episode, now = claimed.episode, claimed.now
         ctx = load_context(session, session.get_one(Participant, episode.participant_id), cache)
         protocol = ctx.protocol
         if episode.model_sha256 is None:
@@ -113,9 +114,6 @@ def claim(
             raise ConflictError(
                 "this drive was started with another driving model and cannot be continued", code="model_changed"
             )
-        episode.lease_owner = owner
-        episode.lease_expires_at = now + timedelta(seconds=lease_s)
-        episode.attempts += 1
         episode.status = EpisodeStatus.RUNNING
         condition = _condition(protocol, episode)
         spec = EpisodeSpec(
@@ -132,9 +130,8 @@ def claim(
             fast_road=fast_road,
         )
         history = _history(session, episode.id)
-        attempts = episode.attempts
         session.commit()
-        return spec, history, attempts
+        return spec, history, claimed.attempt
 
 
 def _condition(protocol: Protocol, episode: Episode) -> Condition:
@@ -187,30 +184,22 @@ def _history(session: Session, episode_id: int) -> list[StoredDecision]:
     return history
 
 
-def renew(db: Database, episode_id: int, owner: str, now: datetime, lease_s: float) -> bool:
+def renew(db: Database, episode_id: int, owner: str, lease_s: float) -> bool:
     """Extend the lease; False if this owner no longer holds it."""
     with db.session(write=True) as session:
-        result = session.execute(
-            update(Episode)
-            .where(Episode.id == episode_id, Episode.lease_owner == owner)
-            .values(lease_expires_at=now + timedelta(seconds=lease_s))
-        )
-        return result.rowcount == 1
+        return lease.renew(session, episode_id, owner, lease_s)
 
 
 def release(db: Database, episode_id: int, owner: str) -> None:
     """Give the lease up (the episode stays running until it is resumed and finished)."""
     with db.session(write=True) as session:
-        session.execute(
-            update(Episode)
-            .where(Episode.id == episode_id, Episode.lease_owner == owner)
-            .values(lease_owner=None, lease_expires_at=None)
-        )
+        lease.release(session, episode_id, owner)
 
 
-def store_decision(db: Database, episode_id: int, out: DecisionOut, now: datetime) -> int:
+def store_decision(db: Database, episode_id: int, owner: str, out: DecisionOut, now: datetime) -> int:
     """Insert a decision (once: a repeat at the same step and sub-index returns the stored row's id)."""
     with db.session(write=True) as session:
+        lease.hold(session, episode_id, owner)
         return _decision(session, episode_id, out, now)
 
 
@@ -244,9 +233,10 @@ def _decision(session: Session, episode_id: int, out: DecisionOut, now: datetime
     return row.id
 
 
-def open_query(db: Database, episode_id: int, decision_id: int, out: DecisionOut, now: datetime) -> None:
+def open_query(db: Database, episode_id: int, owner: str, decision_id: int, out: DecisionOut, now: datetime) -> None:
     """Store the query of a query decision (once: a resumed, re-shown query keeps its row and first shown_at)."""
     with db.session(write=True) as session:
+        lease.hold(session, episode_id, owner)
         if session.scalars(select(Query.id).where(Query.decision_id == decision_id)).first() is not None:
             return
         session.add(
@@ -276,6 +266,7 @@ def _query(session: Session, episode_id: int, step: int, sub: int) -> Query | No
 def commit_answer(
     db: Database,
     episode_id: int,
+    owner: str,
     step: int,
     sub: int,
     side: str,
@@ -287,9 +278,11 @@ def commit_answer(
     """Store an answer; returns (chosen action, whether it was a duplicate of the stored answer).
 
     ``belief_after`` is None when the runner has no open query there: then only a resend of the stored
-    answer is accepted (a duplicate); anything else is refused (409).
+    answer is accepted (a duplicate); anything else is refused (409). A process that lost the lease stores
+    nothing and acknowledges nothing (:class:`.lease.LeaseLostError`).
     """
     with db.session(write=True) as session:
+        lease.hold(session, episode_id, owner)
         query = _query(session, episode_id, step, sub)
         if query is None:
             raise ConflictError("there is no such question in this drive", code="query_not_open")
@@ -314,10 +307,11 @@ def commit_answer(
 
 
 def time_out_query(
-    db: Database, episode_id: int, step: int, sub: int, forced: DecisionOut | None, now: datetime
+    db: Database, episode_id: int, owner: str, step: int, sub: int, forced: DecisionOut | None, now: datetime
 ) -> None:
     """Close an unanswered query and store the decision that acts instead (if any), in one transaction."""
     with db.session(write=True) as session:
+        lease.hold(session, episode_id, owner)
         query = _query(session, episode_id, step, sub)
         if query is None or query.status is not QueryStatus.OPEN:
             raise ConflictError("this question is not open", code="query_not_open")
@@ -326,20 +320,24 @@ def time_out_query(
             _decision(session, episode_id, forced, now)
 
 
-def store_frames(db: Database, episode_id: int, rows: list[FrameRow]) -> None:
+def store_frames(db: Database, episode_id: int, owner: str, rows: list[FrameRow]) -> None:
     """Insert the ego rows not stored yet (a resumed episode replays steps whose rows may exist)."""
     if not rows:
         return
     with db.session(write=True) as session:
+        lease.hold(session, episode_id, owner)
         stored = session.scalar(select(func.max(EgoFrame.frame_index)).where(EgoFrame.episode_id == episode_id))
         start = -1 if stored is None else stored
         session.add_all(EgoFrame(episode_id=episode_id, **row.__dict__) for row in rows if row.frame_index > start)
 
 
-def finish(db: Database, cache: ProtocolCache, episode_id: int, status: EpisodeStatus, now: datetime) -> str:
-    """End the episode (moves the participant on); returns their current page id."""
+def finish(
+    db: Database, cache: ProtocolCache, episode_id: int, owner: str, status: EpisodeStatus, now: datetime
+) -> str:
+    """End the episode (moves the participant on, gives the lease up); returns their current page id."""
     with db.session(write=True) as session:
-        episode = session.scalars(select(Episode).where(Episode.id == episode_id)).one()
+        episode = lease.hold(session, episode_id, owner)
+        lease.clear(session, episode, owner)
         return finish_episode(session, cache, episode, now, status).current_page.id
 
 
