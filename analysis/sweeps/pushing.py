@@ -8,8 +8,10 @@ goal (not in the library), its start and the expert's and the strategy's randomn
 The expert answers with a Boltzmann model (beta 10) of the critic conditioned on the true goal.
 
 The score of an episode is the fraction of the block's initial distance to the true goal that the robot
-closed by the end (1 at the goal, 0 if the block did not get closer, negative if it was pushed away); the
-CSV also has the success rate (the block within the success radius at the end).
+closed by the end, ``max(0, 1 - d_end / d_start)``: 1 at the goal, 0 if the block ended no closer. (Unclipped,
+a block that started 3 cm from the goal and was pushed 15 cm away would score -4 and one such episode would
+outweigh dozens of good ones.) The CSV also has the success rate (the block within the success radius at the
+end).
 """
 
 from __future__ import annotations
@@ -131,7 +133,7 @@ def run_pushing_episode(
         obs, _, _, _, _ = env.step(decision.action)
     final_distance = float(np.linalg.norm(env.block - env.goal))
     success = bool(goal_reached(env.block, env.goal, env.config.success_radius))
-    return PushingEpisode(1.0 - final_distance / start_distance, agent.n_queries, success)
+    return PushingEpisode(max(0.0, 1.0 - final_distance / start_distance), agent.n_queries, success)
 
 
 @dataclass(frozen=True)
