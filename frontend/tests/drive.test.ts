@@ -380,6 +380,32 @@ describe("liveDriveView", () => {
     view.destroy();
   });
 
+  it("gives the socket up when the browser goes offline and reconnects when it is back", async () => {
+    const view = mount();
+    last().open();
+    last().text(hello());
+    view.start();
+    let online = true;
+    vi.spyOn(navigator, "onLine", "get").mockImplementation(() => online);
+    online = false;
+    window.dispatchEvent(new Event("offline"));
+    expect(sockets[0]?.closed).toEqual({ code: 1000, reason: "offline" });
+    const overlay = document.querySelector<HTMLElement>(".drive-overlay");
+    expect(overlay?.hidden).toBe(false);
+    expect(overlay?.textContent).toContain("Connection lost");
+    sockets[0]?.drop(1000, "offline"); // its own close event changes nothing
+    await vi.advanceTimersByTimeAsync(1000);
+    expect(sockets).toHaveLength(1); // no tries while offline
+    online = true;
+    window.dispatchEvent(new Event("online"));
+    expect(sockets).toHaveLength(2);
+    last().open();
+    last().text(hello({ resumed: true, step: 3, t_s: 3 }));
+    expect(overlay?.hidden).toBe(true);
+    expect(last().types()).toEqual(["auth", "event", "start"]);
+    view.destroy();
+  });
+
   it("moves on when the drive ends, and does not reconnect after the server's normal close", async () => {
     const view = mount();
     last().open();

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,9 +62,10 @@ def _model_env(folder: Path) -> dict[str, str]:
     return {"INTERJECT_MODEL_DIR": str(export_development_network(folder / "model")), "INTERJECT_EPISODE_WORKERS": "1"}
 
 
-@pytest.fixture(scope="module")
-def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    tmp_path = tmp_path_factory.mktemp("e2e-server")
+@contextmanager
+def serve(tmp_path: Path, protocol: Path) -> Iterator[LiveServer]:
+    """``interject serve`` with ``protocol`` on a free loopback port, a fresh SQLite database and the
+    development network; stopped afterwards."""
     if not FRONTEND_INDEX.is_file():
         pytest.fail("frontend/dist is missing: build it with `make frontend` (make test does)")
     database_url = f"sqlite:///{tmp_path / 'e2e.sqlite3'}"
@@ -75,7 +77,6 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
         "INTERJECT_ADMIN_TOKEN": ADMIN_TOKEN,
         **_model_env(tmp_path),
     }
-    protocol = PROJECT_ROOT / "study_protocols" / "demo.yaml"
     command = [sys.executable, "-m", "backend.cli", "serve", "--protocol", str(protocol), "--db", database_url]
     with log.open("wb") as output:
         process = subprocess.Popen(
@@ -105,6 +106,13 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
+
+
+@pytest.fixture(scope="module")
+def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """The demo protocol's server."""
+    with serve(tmp_path_factory.mktemp("e2e-server"), PROJECT_ROOT / "study_protocols" / "demo.yaml") as server:
+        yield server
 
 
 @pytest.fixture(scope="module")

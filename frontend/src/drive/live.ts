@@ -365,16 +365,19 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
   };
 
   // ---- the connection ---------------------------------------------------------------------------------
+  const offline = (): boolean => navigator.onLine === false;
   const reconnectLater = (): void => {
     if (stopped || ended || reconnectTimer !== null) return;
     const delay = delays[Math.min(attempts, delays.length - 1)] ?? 1000;
     attempts += 1;
     showOverlay(`Connection lost. Reconnecting (attempt ${attempts})…`);
     setState("The connection to the car was lost. Reconnecting by itself; the drive resumes where it stopped.");
-    reconnectTimer = window.setTimeout(() => {
-      reconnectTimer = null;
-      open();
-    }, delay);
+    const retry = (): void => {
+      // While the browser says it is offline a try cannot succeed: wait (the "online" event opens at once).
+      reconnectTimer = offline() ? window.setTimeout(retry, delay) : null;
+      if (reconnectTimer === null) open();
+    };
+    reconnectTimer = window.setTimeout(retry, delay);
   };
 
   const open = (): void => {
@@ -431,7 +434,17 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
       open();
     }
   };
+  // An open socket can stall for minutes after the network goes (nothing arrives, nothing fails): when the
+  // browser knows it is offline, give the socket up at once, say so, and reconnect when it is back.
+  const onOffline = (): void => {
+    const ws = socket;
+    if (stopped || ended || ws === null) return;
+    socket = null;
+    if (ws.readyState <= OPEN) ws.close(1000, "offline");
+    reconnectLater();
+  };
   window.addEventListener("online", onOnline);
+  window.addEventListener("offline", onOffline);
   showTime(0);
   open();
 
@@ -449,6 +462,7 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
       if (reconnectTimer !== null) window.clearTimeout(reconnectTimer);
       document.removeEventListener("keydown", onKey);
       window.removeEventListener("online", onOnline);
+      window.removeEventListener("offline", onOffline);
       const ws = socket;
       socket = null;
       if (ws !== null && ws.readyState <= OPEN) ws.close(1000, "page_left");
