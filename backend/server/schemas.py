@@ -279,6 +279,7 @@ class ParticipantAdminPublic(BaseModel):
     current_page_id: str
     entry_count: int
     attention_check_passed: bool | None
+    is_synthetic: bool = Field(description="A simulated participant (interject bots), not a person.")
     entered_at: datetime
     last_seen_at: datetime
     completed_at: datetime | None
@@ -287,6 +288,11 @@ class ParticipantAdminPublic(BaseModel):
 class LinkCreate(RequestModel):
     count: Annotated[int, Field(ge=1, le=500), NOT_A_BOOL] = 1
     note: Annotated[str, Field(max_length=200)] | None = None
+    synthetic: StrictBool = Field(
+        False,
+        description="Links for simulated participants (interject bots): whoever enters is marked synthetic, and "
+        "they work even where the protocol does not allow invitation links.",
+    )
 
 
 class LinkPublic(BaseModel):

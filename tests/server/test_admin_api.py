@@ -164,3 +164,28 @@ def test_a_protocol_cannot_change_under_its_participants(tmp_path: Path, small_p
         create_app(make_settings(tmp_path), changed)
     same = create_app(make_settings(tmp_path), small_protocol)  # a restart with the same text is fine
     same.state.interject.db.dispose()
+
+
+def test_only_synthetic_links_mark_participants_synthetic_and_the_mark_is_exported(tmp_path: Path):
+    protocol = parse_protocol(SMALL_STUDY.replace("links: true", "links: false"), source="small.yaml")
+    app = create_app(make_settings(tmp_path), protocol)
+    client = TestClient(app)
+    entries = f"{ADMIN}/studies/small/links"
+    person = client.post(entries, json={"count": 1}, headers=admin_headers()).json()["links"][0]["code"]
+    bot = client.post(entries, json={"count": 1, "synthetic": True}, headers=admin_headers()).json()["links"][0]
+    refused = client.post("/api/v1/studies/small/entries", json={"link_code": person})
+    assert refused.status_code == 422 and refused.json()["error"] == "entry_not_allowed"  # links are off here
+    first = client.post("/api/v1/studies/small/entries", json={"link_code": bot["code"]})
+    assert first.status_code == 200 and first.json()["resumed"] is False
+    again = client.post("/api/v1/studies/small/entries", json={"link_code": bot["code"]}).json()
+    assert again["resumed"] is True and again["state"]["participant_id"] == first.json()["state"]["participant_id"]
+    client.post("/api/v1/studies/small/entries", json={"prolific_pid": "human", "study_id": "STUDY1"})
+    rows = client.get(f"{ADMIN}/studies/small/participants", headers=admin_headers()).json()
+    assert sorted((row["external_id"].startswith("link-"), row["is_synthetic"]) for row in rows) == [
+        (False, False),
+        (True, True),
+    ]
+    exported = client.get(f"{ADMIN}/studies/small/export/participants?format=csv", headers=admin_headers()).text
+    table = pa_csv.read_csv(io.BytesIO(exported.encode()))
+    assert sorted(table.column("is_synthetic").to_pylist()) == [False, True]
+    app.state.interject.db.dispose()

@@ -12,7 +12,7 @@ import enum
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, Enum, Float, ForeignKey, Integer, String, Text, UniqueConstraint
+from sqlalchemy import JSON, Boolean, Enum, Float, ForeignKey, Integer, String, Text, UniqueConstraint, false
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from backend.server.db.base import Base, UTCDateTime, utcnow
@@ -122,6 +122,12 @@ class Participant(Base):
     entered_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, comment="First entry [UTC].")
     last_seen_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, comment="Last request [UTC].")
     completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="When the last page was reached [UTC].")
+    is_synthetic: Mapped[bool] = mapped_column(
+        Boolean,
+        default=False,
+        server_default=false(),
+        comment="A simulated participant (interject bots), entered through a synthetic link; not a person.",
+    )
 
     study: Mapped[Study] = relationship(back_populates="participants")
     assignments: Mapped[list[ConditionAssignment]] = relationship(
@@ -141,6 +147,12 @@ class EntryLink(Base):
         ForeignKey("participants.id"), unique=True, comment="Participant who used it (empty while unused)."
     )
     used_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="First use [UTC].")
+    is_synthetic: Mapped[bool] = mapped_column(
+        Boolean,
+        default=False,
+        server_default=false(),
+        comment="The link admits a simulated participant (interject bots), who is marked synthetic.",
+    )
 
 
 class ConditionAssignment(Base):

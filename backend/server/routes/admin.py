@@ -74,7 +74,7 @@ def list_participants(
 def create_links(slug: SlugPath, body: LinkCreate, session: SessionDep, state: StateDep) -> LinksPublic:
     """Generate one-time links; each admits one participant (who may come back with it)."""
     study = get_study(session, slug)
-    return admin.create_links(session, study, body.count, body.note, state.settings.base_url)
+    return admin.create_links(session, study, body.count, body.note, state.settings.base_url, body.synthetic)
 
 
 @router.get("/studies/{slug}/summary", response_model=StudySummaryPublic)

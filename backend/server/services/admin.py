@@ -169,6 +169,7 @@ def list_participants(
                 current_page_id=plan[min(participant.page_index, len(plan) - 1)].id,
                 entry_count=participant.entry_count,
                 attention_check_passed=participant.attention_check_passed,
+                is_synthetic=participant.is_synthetic,
                 entered_at=participant.entered_at,
                 last_seen_at=participant.last_seen_at,
                 completed_at=participant.completed_at,
@@ -177,12 +178,15 @@ def list_participants(
     return rows
 
 
-def create_links(session: Session, study: Study, count: int, note: str | None, base_url: str) -> LinksPublic:
-    """New one-time links; their codes are returned now and only hashed in the database."""
+def create_links(
+    session: Session, study: Study, count: int, note: str | None, base_url: str, synthetic: bool = False
+) -> LinksPublic:
+    """New one-time links; their codes are returned now and only hashed in the database. Synthetic links (the
+    only way a participant gets marked synthetic) admit simulated participants."""
     links = []
     for _ in range(count):
         code = new_link_code()
-        session.add(EntryLink(study_id=study.id, code_sha256=digest(code), note=note))
+        session.add(EntryLink(study_id=study.id, code_sha256=digest(code), note=note, is_synthetic=synthetic))
         links.append(LinkPublic(code=code, url=f"{base_url}/s/{study.slug}?code={code}"))
     session.commit()
     return LinksPublic(links=links)

@@ -49,11 +49,11 @@ def _identify(session: Session, study: Study, protocol: Protocol, request: Entry
             raise InvalidInputError("STUDY_ID does not match this study", code="wrong_prolific_study")
         return Identity(EntryKind.PROLIFIC, request.prolific_pid)
     if request.link_code is not None:
-        if not entry.links:
-            raise InvalidInputError("this study is not entered through invitation links", code="entry_not_allowed")
         link = session.scalars(
             select(EntryLink).where(EntryLink.study_id == study.id, EntryLink.code_sha256 == digest(request.link_code))
         ).one_or_none()
+        if not entry.links and (link is None or not link.is_synthetic):  # synthetic links are the researcher's
+            raise InvalidInputError("this study is not entered through invitation links", code="entry_not_allowed")
         if link is None:
             raise NotFoundError("this invitation link is not valid for this study", code="unknown_link")
         return Identity(EntryKind.LINK, f"link-{link.id}", link)
@@ -121,6 +121,7 @@ def _create(
         entry_count=1,
         entered_at=now,
         last_seen_at=now,
+        is_synthetic=identity.link is not None and identity.link.is_synthetic,
     )
     session.add(participant)
     session.flush()

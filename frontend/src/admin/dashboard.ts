@@ -295,7 +295,7 @@ export class Dashboard {
           ["Participant", "Entry", "External id", "Status", "Order", "Where", "Entries", "Attention check", "Entered", "Last seen"],
           participants.map((p) => [
             h("code", {}, p.participant_id),
-            p.entry_kind,
+            p.is_synthetic ? h("span", {}, `${p.entry_kind} `, h("strong", { class: "synthetic" }, "synthetic (bot)")) : p.entry_kind,
             p.external_id,
             h("span", { class: `status status-${p.status}` }, p.status),
             `${p.order_index + 1}: ${p.condition_order.join(" → ")}`,
@@ -398,7 +398,8 @@ export class Dashboard {
           const body = await call(
             this.api.POST("/api/v1/admin/studies/{slug}/links", {
               params: { path: { slug } },
-              body: note.value.trim() ? { count: n, note: note.value.trim() } : { count: n },
+              // links for people; synthetic links (simulated participants) come from `interject bots`
+              body: note.value.trim() ? { count: n, note: note.value.trim(), synthetic: false } : { count: n, synthetic: false },
             }),
           );
           this.newLinks = body.links;

@@ -741,6 +741,12 @@ export interface components {
             count: number;
             /** Note */
             note?: string | null;
+            /**
+             * Synthetic
+             * @description Links for simulated participants (interject bots): whoever enters is marked synthetic, and they work even where the protocol does not allow invitation links.
+             * @default false
+             */
+            synthetic: boolean;
         };
         /** LinkPublic */
         LinkPublic: {
@@ -835,6 +841,11 @@ export interface components {
             entry_count: number;
             /** Attention Check Passed */
             attention_check_passed: boolean | null;
+            /**
+             * Is Synthetic
+             * @description A simulated participant (interject bots), not a person.
+             */
+            is_synthetic: boolean;
             /**
              * Entered At
              * Format: date-time
