@@ -10,7 +10,7 @@ NODE_STAMP := frontend/node_modules/.installed
 FRONTEND_SOURCES := $(shell find frontend/src frontend/scripts -type f) frontend/index.html \
 	frontend/package.json frontend/tsconfig.json frontend/vite.config.ts
 
-.PHONY: setup frontend run test test-expensive bench lint format clean
+.PHONY: setup frontend run test test-expensive scale-test bench lint format clean
 
 setup: $(STAMP)
 
@@ -39,6 +39,11 @@ test: setup frontend
 
 test-expensive: setup
 	INTERJECT_EXPENSIVE=1 $(VENV)/bin/pytest -m expensive
+
+# Two server instances on the local PostgreSQL behind nginx (apt-get install -y nginx), simulated
+# participants, one instance SIGKILLed mid-study; figures in var/scale/scale_test.json (tests/deploy/test_scale.py).
+scale-test: setup
+	INTERJECT_SCALE=1 $(VENV)/bin/pytest -m scale -s tests/deploy
 
 bench: setup
 	$(VENV)/bin/interject bench $(BENCH)
