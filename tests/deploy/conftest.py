@@ -10,9 +10,9 @@ import os
 
 import pytest
 
-from tests.server.conftest import dev_model_dir, postgres_url
+from tests.server.conftest import database_url, dev_model_dir, postgres_url
 
-__all__ = ["dev_model_dir", "postgres_url"]
+__all__ = ["database_url", "dev_model_dir", "postgres_url"]
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
