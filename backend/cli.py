@@ -288,6 +288,47 @@ def report(
     typer.echo(f"wrote {len(result.files)} files to {out}")
 
 
+@app.command("bots")
+def bots(
+    url: Annotated[str, typer.Option(help="Base URL of the running study server, e.g. http://127.0.0.1:8000.")],
+    study: Annotated[str, typer.Option(help="Study slug.")],
+    n: Annotated[int, typer.Option("-n", help="Number of simulated participants.")] = 2,
+    beta: Annotated[float, typer.Option(help="Rationality of the bots' Boltzmann answers (Eq. 1).")] = 10.0,
+    concurrency: Annotated[int, typer.Option(help="Bots taking part at the same time.")] = 2,
+    seed: Annotated[int, typer.Option(help="Seed of the bots' personas, answers and noise.")] = 0,
+    admin_token: Annotated[
+        str | None, typer.Option(help="Admin token (default: INTERJECT_ADMIN_TOKEN or var/admin_token).")
+    ] = None,
+    state: Annotated[
+        Path | None, typer.Option(help="Bots' link codes, for resuming (default: var/bots/<study>-seed<S>.json).")
+    ] = None,
+) -> None:
+    """Simulated participants, marked synthetic, that take part through the server's HTTP and WebSocket API."""
+    import asyncio
+
+    from analysis.bots import BotSettings, run_bots, summary_lines
+
+    token = admin_token or _local_admin_token()
+    settings = BotSettings(base_url=url.rstrip("/"), slug=study, seed=seed, beta=beta)
+    results = asyncio.run(run_bots(settings, n, token, concurrency, state))
+    for line in summary_lines(results):
+        typer.echo(line)
+    if any(result.status != "completed" for result in results):
+        raise typer.Exit(1)
+
+
+def _local_admin_token() -> str:
+    """The admin token this machine's server uses (its settings, or the token file it generated)."""
+    from backend.server.settings import Settings
+
+    settings = Settings()
+    if settings.admin_token is not None:
+        return settings.admin_token.get_secret_value()
+    if settings.admin_token_file.is_file():
+        return settings.admin_token_file.read_text(encoding="utf-8").strip()
+    raise typer.BadParameter("no admin token: pass --admin-token (the server prints it at its first start)")
+
+
 @app.command("bench")
 def bench(
     name: Annotated[str | None, typer.Argument(help="One benchmark to run (default: all).")] = None,
