@@ -1,6 +1,6 @@
 // Entry parsing, client-event batching, the countdown, the progress bar and the dashboard's wording.
 import { describe, expect, it } from "vitest";
-import { EXPORT_TABLES, countsText, describePage, isLive } from "../src/admin/format";
+import { EXPORT_TABLES, countsText, describePage, entryText, isLive } from "../src/admin/format";
 import type { ClientEvent } from "../src/api/types";
 import { entryFromUrl } from "../src/participant/entry";
 import { EventLog, eventId } from "../src/participant/events";
@@ -129,6 +129,11 @@ describe("dashboard wording", () => {
     expect(describePage("block-1-survey")).toBe("Block 1 survey");
     expect(describePage("pre-survey")).toBe("Pre-survey");
     expect(describePage("complete")).toBe("Debrief (done)");
+  });
+
+  it("labels simulated participants as synthetic", () => {
+    expect(entryText("link", true)).toBe("link, synthetic (bot)");
+    expect(entryText("prolific", false)).toBe("prolific");
   });
 
   it("counts by status without zeros", () => {

@@ -4,7 +4,16 @@
 import { type Api, ApiError, type Schemas, call, createApi } from "../api/client";
 import { loadAdminToken, saveAdminToken } from "../storage";
 import { type Child, h } from "../ui/dom";
-import { EXPORT_TABLES, type ExportTable, countsText, describePage, isLive, numberText, timeText } from "./format";
+import {
+  EXPORT_TABLES,
+  type ExportTable,
+  countsText,
+  describePage,
+  entryText,
+  isLive,
+  numberText,
+  timeText,
+} from "./format";
 
 const REFRESH_MS = 10_000;
 
@@ -295,7 +304,7 @@ export class Dashboard {
           ["Participant", "Entry", "External id", "Status", "Order", "Where", "Entries", "Attention check", "Entered", "Last seen"],
           participants.map((p) => [
             h("code", {}, p.participant_id),
-            p.is_synthetic ? h("span", {}, `${p.entry_kind} `, h("strong", { class: "synthetic" }, "synthetic (bot)")) : p.entry_kind,
+            p.is_synthetic ? h("strong", { class: "synthetic" }, entryText(p.entry_kind, true)) : p.entry_kind,
             p.external_id,
             h("span", { class: `status status-${p.status}` }, p.status),
             `${p.order_index + 1}: ${p.condition_order.join(" → ")}`,

@@ -22,6 +22,11 @@ type Missing = Exclude<ExportTable, (typeof EXPORT_TABLES)[number]>;
 const everyTableListed: Missing extends never ? true : never = true;
 void everyTableListed;
 
+/** How a participant entered; simulated participants (interject bots) are labelled so nobody takes them for people. */
+export function entryText(entryKind: string, isSynthetic: boolean): string {
+  return isSynthetic ? `${entryKind}, synthetic (bot)` : entryKind;
+}
+
 /** Where a participant is, in words: "Car block 2, drive 3", "Block 1 survey", "Practice", ... */
 export function describePage(pageId: string): string {
   const episode = /^block-(\d+)-episode-(\d+)$/.exec(pageId);
