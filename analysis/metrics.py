@@ -13,7 +13,8 @@ Every measure uses the participant's non-practice, completed episodes of that co
 - the five Likert items of the block survey (1..7), under their protocol item ids;
 - ``crash_rate``: fraction of episodes in which the ego car collided.
 
-Result: a long DataFrame with columns ``participant, condition, metric, value, protocol_sha256``.
+Result: a long DataFrame with columns ``participant, condition, metric, value, synthetic, protocol_sha256``;
+``synthetic`` marks simulated participants (``interject bots``), so they are never mistaken for people.
 """
 
 from __future__ import annotations
@@ -24,7 +25,16 @@ import pandas as pd
 from analysis.data import StudyData
 
 LIKERT_ITEMS = ("important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well")
-METRIC_COLUMNS = ("participant", "condition", "metric", "value", "protocol_sha256")
+METRIC_COLUMNS = ("participant", "condition", "metric", "value", "synthetic", "protocol_sha256")
+
+
+def synthetic_participants(data: StudyData) -> set[str]:
+    """Public ids of the simulated participants (studies from before the flag existed have none)."""
+    participants = data["participants"]
+    if "is_synthetic" not in participants:
+        return set()
+    flagged = participants["is_synthetic"].fillna(False).astype(bool)
+    return set(participants.loc[flagged, "public_id"])
 
 
 def stated_preferences(data: StudyData) -> pd.DataFrame:
@@ -100,6 +110,7 @@ def participant_metrics(data: StudyData) -> pd.DataFrame:
     rows += _adherence_rows(data, episodes)
     rows += _likert_rows(data)
     frame = pd.DataFrame(rows, columns=["participant", "condition", "metric", "value"])
+    frame["synthetic"] = frame["participant"].isin(synthetic_participants(data))
     frame["protocol_sha256"] = data.protocol_sha256
     return frame.sort_values(["metric", "condition", "participant"], kind="stable").reset_index(drop=True)
 

@@ -110,7 +110,7 @@ def _plot_response_times(data: StudyData, labels: dict[str, str], order: list[st
     plt.close(fig)
 
 
-def _html(data: StudyData, table: Table1, labels: dict[str, str], markdown: str) -> str:
+def _html(data: StudyData, table: Table1, labels: dict[str, str], markdown: str, metrics_note: pd.DataFrame) -> str:
     summary_rows = table.summary.assign(condition=table.summary["condition"].map(labels))
     tests = table.tests.copy()
     if not tests.empty:
@@ -122,6 +122,7 @@ def _html(data: StudyData, table: Table1, labels: dict[str, str], markdown: str)
 table{{border-collapse:collapse;margin:1rem 0}}td,th{{border:1px solid #bbb;padding:.25rem .5rem;text-align:right}}
 th{{background:#eee}}img{{max-width:100%}}code{{background:#f3f3f3}}</style></head><body>
 <h1>Study <code>{html.escape(data.slug)}</code></h1>
+<p><strong>{html.escape(synthetic_notice(metrics_note))}</strong></p>
 <p>Protocol sha256 <code>{html.escape(data.protocol_sha256)}</code>. Mean ± standard error over participants;
 bold: best up to significance (paired Wilcoxon signed-rank, Holm-adjusted within each measure, p &lt; 0.05).</p>
 <h2>Table I</h2>
@@ -136,14 +137,28 @@ bold: best up to significance (paired Wilcoxon signed-rank, Holm-adjusted within
 """
 
 
-def write_report(source: str | Path, out: Path, slug: str | None = None) -> Report:
-    """Compute everything from ``source`` (database URL or export) and write it under ``out``."""
+def synthetic_notice(metrics: pd.DataFrame) -> str:
+    """A line saying how many participants are simulated; empty when none are."""
+    people = metrics.drop_duplicates("participant")
+    synthetic = int(people["synthetic"].sum())
+    if synthetic == 0:
+        return ""
+    return f"SYNTHETIC DATA: {synthetic} of {len(people)} participants are simulated (interject bots), not people.\n\n"
+
+
+def write_report(source: str | Path, out: Path, slug: str | None = None, real_only: bool = False) -> Report:
+    """Compute everything from ``source`` (database URL or export) and write it under ``out``.
+
+    ``real_only`` leaves simulated participants out; otherwise every file that includes them says so.
+    """
     data = load_study(source, slug)
     order, labels = condition_labels(data)
     metrics = participant_metrics(data)
+    if real_only:
+        metrics = metrics[~metrics["synthetic"]].reset_index(drop=True)
     table = build_table1(metrics, order)
     out.mkdir(parents=True, exist_ok=True)
-    markdown = to_markdown(table, labels)
+    markdown = synthetic_notice(metrics) + to_markdown(table, labels)
     files = {
         "table1.md": markdown,
         "table1.tex": to_latex(table, labels),
@@ -158,6 +173,6 @@ def write_report(source: str | Path, out: Path, slug: str | None = None) -> Repo
     _plot_metrics(table, labels, out / "metrics.png")
     _plot_query_times(data, labels, order, out / "queries_over_time.png")
     _plot_response_times(data, labels, order, out / "response_times.png")
-    (out / "report.html").write_text(_html(data, table, labels, markdown))
+    (out / "report.html").write_text(_html(data, table, labels, markdown, metrics))
     written += [out / n for n in ("metrics.png", "queries_over_time.png", "response_times.png", "report.html")]
     return Report(table, written)

@@ -279,11 +279,12 @@ def report(
     db: Annotated[str, typer.Option(help="Study database URL, or an export zip or folder.")],
     out: Annotated[Path, typer.Option(help="Folder for Table I, the tests, the plots and report.html.")],
     study: Annotated[str | None, typer.Option(help="Study slug (needed when the source holds several).")] = None,
+    real_only: Annotated[bool, typer.Option(help="Leave out simulated participants (interject bots).")] = False,
 ) -> None:
     """Table I (Markdown, LaTeX, CSV), the Wilcoxon tests, plots and an HTML report from a study's data."""
     from analysis.report import write_report
 
-    result = write_report(db, out, study)
+    result = write_report(db, out, study, real_only=real_only)
     typer.echo((out / "table1.md").read_text())
     typer.echo(f"wrote {len(result.files)} files to {out}")
 

@@ -34,6 +34,7 @@ class ParticipantSpec:
     order: list[str]
     likert: dict[str, dict[str, int]] = field(default_factory=dict)
     episodes: list[EpisodeSpec] = field(default_factory=list)
+    synthetic: bool = False
 
 
 METHODS = {"ours": "evoi", "uncertainty": "uncertainty", "random": "random"}
@@ -57,6 +58,7 @@ def build_database(path: Path, participants: list[ParticipantSpec], slug: str = 
                 token_sha256=f"{number:064d}",
                 status=m.ParticipantStatus.COMPLETED,
                 order_index=0,
+                is_synthetic=spec.synthetic,
             )
             session.add(person)
             session.flush()

@@ -82,3 +82,17 @@ def test_report_writes_every_file_and_regenerates_byte_for_byte(url, tmp_path):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     assert "Ours" in (tmp_path / "a" / "table1.md").read_text()
     assert "ab" * 32 in (tmp_path / "a" / "report.html").read_text()
+
+
+def test_synthetic_participants_are_marked_and_can_be_left_out(tmp_path):
+    mixed = people(4)
+    mixed[0].synthetic = mixed[1].synthetic = True
+    url = build_database(tmp_path / "mixed.sqlite3", mixed)
+    metrics = participant_metrics(load_study(url))
+    assert set(metrics.loc[metrics["synthetic"], "participant"]) == {"p0", "p1"}
+    write_report(url, tmp_path / "all")
+    assert (tmp_path / "all" / "table1.md").read_text().startswith("SYNTHETIC DATA: 2 of 4 participants")
+    assert "SYNTHETIC DATA" in (tmp_path / "all" / "report.html").read_text()
+    real = write_report(url, tmp_path / "real", real_only=True)
+    assert not (tmp_path / "real" / "table1.md").read_text().startswith("SYNTHETIC")
+    assert set(real.table.summary["n"]) <= {2}
