@@ -38,7 +38,7 @@ test: setup frontend
 	$(VENV)/bin/pytest
 
 test-expensive: setup
-	INTERJECT_EXPENSIVE=1 $(VENV)/bin/pytest -m expensive
+	INTERJECT_EXPENSIVE=1 $(VENV)/bin/pytest -m expensive -n 2
 
 # Two server instances on the local PostgreSQL behind nginx (apt-get install -y nginx), simulated
 # participants, one instance SIGKILLed mid-study; figures in var/scale/scale_test.json (tests/deploy/test_scale.py).
