@@ -1,16 +1,19 @@
 """The pushing sweep on a random-weight actor-critic (labelled as such in its manifest): it runs end to end, is
-reproducible from its seeds and shares its episodes across methods."""
+reproducible from its seeds and shares its episodes across methods; and the committed results keep their claims."""
 
 from __future__ import annotations
 
 import csv
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from analysis.pareto import dominance_violations, read_points
 from analysis.sweeps.pushing import (
+    PAPER_PUSHING_GRIDS,
     PUSHING_CSV_COLUMNS,
     PushingSweepConfig,
     episode_streams,
@@ -18,6 +21,7 @@ from analysis.sweeps.pushing import (
     run_pushing_point,
 )
 from backend.envs.pushing import PushingConfig
+from models.pushing.artifact import PRETRAINED_DIR, read_manifest
 from tests.models.pushing.factories import shipped_random_actor_critic
 
 
@@ -76,3 +80,44 @@ def test_cli_writes_csv_and_plot(model_dir, tmp_path):
     assert tuple(rows[0]) == PUSHING_CSV_COLUMNS
     assert [(r["method"], r["param"]) for r in rows] == [("evoi", "0.1"), ("uncertainty", "1e+09"), ("random", "0.5")]
     assert plot.stat().st_size > 0
+
+
+RESULTS = Path(__file__).resolve().parents[3] / "analysis" / "results" / "pushing"
+
+
+def committed_points() -> list:
+    return read_points(RESULTS / "pushing.csv")
+
+
+def test_results_are_committed_with_their_plot():
+    points = committed_points()
+    assert {p.method for p in points} == {"evoi", "uncertainty", "random"}
+    assert (RESULTS / "pushing.png").stat().st_size > 0
+    assert {p.param for p in points if p.method == "random"} == set(PAPER_PUSHING_GRIDS["random"])
+
+
+def test_evoi_frontier_dominates_both_baselines():
+    # At every baseline point's number of queries, EVOI's frontier scores at least as high within one
+    # combined standard error (results README).
+    points = committed_points()
+    ours = [p for p in points if p.method == "evoi"]
+    for baseline in ("uncertainty", "random"):
+        violations = dominance_violations(ours, [p for p in points if p.method == baseline])
+        assert violations == [], f"{baseline} beats EVOI beyond one SE at {violations}"
+
+
+def test_shipped_policy_meets_the_success_bar():
+    # The issue's bar: the policy given the true goal succeeds on at least 70% of held-out goals.
+    evaluation = read_manifest(PRETRAINED_DIR)["evaluation"]
+    assert evaluation["episodes"] >= 500
+    assert evaluation["success_rate"] >= 0.7
+
+
+def test_a_committed_row_regenerates_exactly():
+    # The committed sweep: 60 episodes, 24 goal hypotheses, M = 24 pairs, seed 0, library seed 1 (README).
+    rows = {(p.method, p.param): p for p in committed_points()}
+    expected = rows[("random", 0.111)]
+    config = PushingSweepConfig(episodes=60, n_hypotheses=24, n_pairs=24)
+    regenerated = run_pushing_point(config, "random", 0.111).point
+    assert regenerated.mean_queries == pytest.approx(expected.mean_queries, abs=1e-4)
+    assert regenerated.mean_score == pytest.approx(expected.mean_score, abs=1e-4)
