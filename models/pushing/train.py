@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -207,7 +208,10 @@ def train(config: TrainConfig):
         clock.before = state["wall_seconds"]
         env = make_vec_env(config.seed + state["steps"])
         model = SAC.load(config.checkpoint_dir / CHECKPOINT_MODEL, env=env, device="cpu")
-        model.load_replay_buffer(config.checkpoint_dir / CHECKPOINT_BUFFER, truncate_last_traj=True)
+        with warnings.catch_warnings():
+            # The resumed env starts a fresh episode, so cutting the checkpoint's open trajectory is intended.
+            warnings.filterwarnings("ignore", message="The last trajectory in the replay buffer will be truncated")
+            model.load_replay_buffer(config.checkpoint_dir / CHECKPOINT_BUFFER, truncate_last_traj=True)
     else:
         env = make_vec_env(config.seed)
         model = build_model(config, env)

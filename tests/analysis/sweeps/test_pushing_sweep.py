@@ -113,6 +113,7 @@ def test_shipped_policy_meets_the_success_bar():
     assert evaluation["success_rate"] >= 0.7
 
 
+@pytest.mark.slow
 def test_a_committed_row_regenerates_exactly():
     # The committed sweep: 60 episodes, 24 goal hypotheses, M = 24 pairs, seed 0, library seed 1 (README).
     rows = {(p.method, p.param): p for p in committed_points()}

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from backend.envs.pushing import PlanarPushEnv, sample_goals
+from backend.envs.pushing import PlanarPushEnv, PushingConfig, sample_goals
 from models.pushing.artifact import (
     ArtifactError,
     export_checkpoint,
@@ -45,7 +45,7 @@ def test_checkpoints_record_progress(trained):
     state = read_state(config.checkpoint_dir)
     assert state["steps"] == model.num_timesteps == 200
     assert [entry["steps"] for entry in state["history"]] == [100, 200]
-    assert state["history"][-1]["episodes"] == 4
+    assert state["history"][-1]["episodes"] == 200 // PushingConfig().horizon
     assert not list(config.checkpoint_dir.glob("tmp_*"))
 
 
