@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.pareto import dominance_violations, read_points
+from analysis.pareto import dominance_violations, frontier_score_at, read_points
 from analysis.sweeps.pushing import (
     PAPER_PUSHING_GRIDS,
     PUSHING_CSV_COLUMNS,
@@ -122,3 +122,15 @@ def test_a_committed_row_regenerates_exactly():
     regenerated = run_pushing_point(config, "random", 0.111).point
     assert regenerated.mean_queries == pytest.approx(expected.mean_queries, abs=1e-4)
     assert regenerated.mean_score == pytest.approx(expected.mean_score, abs=1e-4)
+
+
+def test_with_the_originals_200_pairs_evoi_stays_above_both_baselines():
+    # m200.csv: at each EVOI point's number of queries, neither baseline's frontier scores higher beyond one SE.
+    points = read_points(RESULTS / "m200.csv")
+    ours = [p for p in points if p.method == "evoi"]
+    assert len(ours) == 2
+    for baseline in ("uncertainty", "random"):
+        others = [p for p in points if p.method == baseline]
+        for point in ours:
+            score, se = frontier_score_at(others, point.mean_queries)
+            assert score <= point.mean_score + np.hypot(se, point.se_score), (baseline, point)
