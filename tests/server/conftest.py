@@ -95,9 +95,12 @@ def _postgres_available() -> bool:
 
 @pytest.fixture
 def postgres_url() -> Iterator[str]:
-    """A fresh PostgreSQL database on the local server, dropped afterwards."""
+    """A fresh PostgreSQL database on the local server, dropped afterwards.
+
+    The local server is part of the test environment (.ci/run starts it): its absence is a failure, not a skip.
+    """
     if not _postgres_available():
-        pytest.skip("no PostgreSQL server on 127.0.0.1:5432")
+        pytest.fail("no PostgreSQL server on 127.0.0.1:5432 (start it: see .ci/run)")
     name = f"interject_test_{secrets.token_hex(6)}"
     with psycopg.connect(PG_ADMIN, autocommit=True) as connection:
         connection.execute(f"CREATE DATABASE {name}")
