@@ -17,7 +17,8 @@ from backend.bench.report import BenchCase, BenchResult
 from backend.compute import use_one_thread
 from backend.envs.tasks import ENCODING_SIZE, sample_tasks
 from backend.querying import EVOIStrategy
-from models.driving.artifact import TASK_START, ArtifactError, load_network
+from models.artifacts import ArtifactError
+from models.driving.artifact import TASK_START, load_network
 from models.mlp import BoundLibrary, DenseLayer, TaskConditionedMLP
 
 SIZES = (100, 313, 1000)

@@ -84,7 +84,8 @@ def serve(protocol: Path | None, db: str | None, host: str | None, port: int | N
     from backend.server.app import create_app
     from backend.server.services.studies import StudyChangedError
     from backend.server.settings import Settings
-    from models.driving.artifact import ArtifactError, read_manifest
+    from models.artifacts import ArtifactError
+    from models.driving.artifact import read_manifest
 
     overrides = {"protocol_path": protocol, "database_url": db, "host": host, "port": port}
     try:

@@ -9,45 +9,25 @@ numpy only: the server and the sweeps never import torch to decide.
 
 from __future__ import annotations
 
-import hashlib
 import json
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
 from backend.envs.highway import PAPER_CONFIG
 from backend.envs.tasks import ENCODING_SIZE
+from models.artifacts import MANIFEST_FILE, ArtifactError, package_versions, sha256_of, verified_weights
+from models.artifacts import read_manifest as read_artifact_manifest
 from models.mlp import DenseLayer, TaskConditionedMLP
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained" / "driving"
 WEIGHTS_FILE = "q_network.npz"
-MANIFEST_FILE = "manifest.json"
+HINT = "driving Q-library (run `interject train driving`)"
 
 #: the observation of InterjectHighwayEnv(conditioned=True): Kinematics 5 x 5, then the task, then the command
 KINEMATICS_SIZE = PAPER_CONFIG["observation"]["vehicles_count"] * len(PAPER_CONFIG["observation"]["features"])
 TASK_START = KINEMATICS_SIZE
 PACKAGES = ("numpy", "torch", "stable-baselines3", "gymnasium", "highway-env", "interject")
-
-
-class ArtifactError(RuntimeError):
-    """The shipped artifact is missing, corrupt or does not match its manifest."""
-
-
-def sha256_of(path: Path) -> str:
-    """Hex sha256 of a file."""
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def package_versions() -> dict[str, str]:
-    """Installed versions of the packages the artifact depends on."""
-    versions = {}
-    for name in PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "not installed"
-    return versions
 
 
 def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict) -> Path:
@@ -72,7 +52,7 @@ def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict) -
             "previous_command": [TASK_START + network.task_dim, network.input_dim],
         },
         "env_config": PAPER_CONFIG,
-        "packages": package_versions(),
+        "packages": package_versions(PACKAGES),
         "training": training,
         "evaluation": None,
     }
@@ -83,23 +63,13 @@ def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict) -
 
 def read_manifest(directory: Path = PRETRAINED_DIR) -> dict:
     """The manifest of an artifact folder."""
-    path = directory / MANIFEST_FILE
-    if not path.exists():
-        raise ArtifactError(
-            f"no driving Q-library at {directory} (missing {MANIFEST_FILE}); run `interject train driving`"
-        )
-    return json.loads(path.read_text())
+    return read_artifact_manifest(directory, HINT)
 
 
 def load_network(directory: Path = PRETRAINED_DIR) -> TaskConditionedMLP:
     """The shipped network, after checking its sha256 against the manifest."""
     manifest = read_manifest(directory)
-    weights_path = directory / manifest["weights"]
-    if not weights_path.exists():
-        raise ArtifactError(f"missing weights file {weights_path}")
-    digest = sha256_of(weights_path)
-    if digest != manifest["sha256"]:
-        raise ArtifactError(f"{weights_path} has sha256 {digest}, the manifest says {manifest['sha256']}")
+    weights_path = verified_weights(directory, manifest)
     with np.load(weights_path) as archive:
         count = len(manifest["layers"])
         layers = [DenseLayer(archive[f"weight_{k}"], archive[f"bias_{k}"]) for k in range(count)]

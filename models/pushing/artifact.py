@@ -8,42 +8,22 @@ rate. Loading checks the sha256 and needs numpy only, as for driving (:mod:`mode
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import asdict
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
 from backend.envs.pushing import PushingConfig
+from models.artifacts import MANIFEST_FILE, package_versions, sha256_of, verified_weights
+from models.artifacts import read_manifest as read_artifact_manifest
 from models.mlp import DenseLayer
 from models.pushing.network import GoalConditionedActorCritic, InputLayout
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained" / "pushing"
 WEIGHTS_FILE = "actor_critic.npz"
-MANIFEST_FILE = "manifest.json"
+HINT = "pushing actor-critic (run `interject train pushing`)"
 PACKAGES = ("numpy", "torch", "stable-baselines3", "gymnasium", "interject")
-
-
-class ArtifactError(RuntimeError):
-    """The shipped artifact is missing, corrupt or does not match its manifest."""
-
-
-def sha256_of(path: Path) -> str:
-    """Hex sha256 of a file."""
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def package_versions() -> dict[str, str]:
-    """Installed versions of the packages the artifact depends on."""
-    versions = {}
-    for name in PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = "not installed"
-    return versions
 
 
 def _arrays(network: GoalConditionedActorCritic) -> dict[str, np.ndarray]:
@@ -72,7 +52,7 @@ def export_network(network: GoalConditionedActorCritic, out_dir: Path, training:
         "observation": {key: list(span) for key, span in network.layout.columns.items()},
         "env": "backend.envs.pushing.PlanarPushEnv",
         "env_config": asdict(PushingConfig()),
-        "packages": package_versions(),
+        "packages": package_versions(PACKAGES),
         "training": training,
         "evaluation": None,
     }
@@ -83,12 +63,7 @@ def export_network(network: GoalConditionedActorCritic, out_dir: Path, training:
 
 def read_manifest(directory: Path = PRETRAINED_DIR) -> dict:
     """The manifest of an artifact folder."""
-    path = directory / MANIFEST_FILE
-    if not path.exists():
-        raise ArtifactError(
-            f"no pushing actor-critic at {directory} (missing {MANIFEST_FILE}); run `interject train pushing`"
-        )
-    return json.loads(path.read_text())
+    return read_artifact_manifest(directory, HINT)
 
 
 def write_evaluation(directory: Path, evaluation: dict) -> None:
@@ -101,12 +76,7 @@ def write_evaluation(directory: Path, evaluation: dict) -> None:
 def load_network(directory: Path = PRETRAINED_DIR) -> GoalConditionedActorCritic:
     """The shipped actor-critic, after checking its sha256 against the manifest."""
     manifest = read_manifest(directory)
-    weights_path = directory / manifest["weights"]
-    if not weights_path.exists():
-        raise ArtifactError(f"missing weights file {weights_path}")
-    digest = sha256_of(weights_path)
-    if digest != manifest["sha256"]:
-        raise ArtifactError(f"{weights_path} has sha256 {digest}, the manifest says {manifest['sha256']}")
+    weights_path = verified_weights(directory, manifest)
     with np.load(weights_path) as archive:
         actor = [
             DenseLayer(archive[f"actor_weight_{k}"], archive[f"actor_bias_{k}"])

@@ -6,7 +6,8 @@ import numpy as np
 
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import ENCODING_SIZE, sample_tasks
-from models.driving.artifact import PRETRAINED_DIR, load_network, read_manifest, sha256_of
+from models.artifacts import sha256_of
+from models.driving.artifact import PRETRAINED_DIR, load_network, read_manifest
 from models.mlp import BoundLibrary
 
 

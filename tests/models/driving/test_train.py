@@ -9,7 +9,8 @@ import pytest
 
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import sample_tasks
-from models.driving.artifact import ArtifactError, load_network, read_manifest
+from models.artifacts import ArtifactError
+from models.driving.artifact import load_network, read_manifest
 from models.driving.train import DQNHyperparameters, TrainConfig, export_checkpoint, read_state, train
 from models.mlp import BoundLibrary
 

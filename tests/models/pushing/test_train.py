@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from backend.envs.pushing import PlanarPushEnv, PushingConfig, sample_goals
+from models.artifacts import ArtifactError
 from models.pushing.artifact import (
-    ArtifactError,
     export_checkpoint,
     load_network,
     read_manifest,
