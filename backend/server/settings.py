@@ -69,6 +69,13 @@ class Settings(BaseSettings):
         15.0, ge=1, le=600, description="Lease of a running episode [s]; renewed at a third of it while connected."
     )
     fast_road: bool = Field(True, description="Simulate with the exact fast road (False: stock highway-env).")
+    synthetic_stream_speed: float = Field(
+        1.0,
+        ge=1.0,
+        le=1000.0,
+        description="Multiple of real time at which simulated participants' (interject bots') drives stream; "
+        "people always drive in real time. Raise it to run a simulated study in less than its real duration.",
+    )
     ws_max_message_bytes: int = Field(
         16 * 1024, ge=256, le=1024 * 1024, description="Largest message a browser may send on the episode socket [B]."
     )

@@ -112,6 +112,9 @@ class EpisodeRunner:
         self.service = service
         self.access = access
         self.settings = state.settings
+        speed = self.settings.synthetic_stream_speed if access.is_synthetic else 1.0
+        self.frame_rate_hz = FRAME_RATE_HZ * speed
+        """Frames per second of wall time: the simulation's 15 Hz, sped up only for simulated participants."""
         self.db = state.db
         self.started = asyncio.Event()
         self.done = asyncio.Event()
@@ -249,7 +252,7 @@ class EpisodeRunner:
                 raise
             next_frame_at = max(next_frame_at, loop.time())
             playback = asyncio.create_task(self._play(decision, out, next_frame_at))
-            next_frame_at += len(out.frames) / FRAME_RATE_HZ
+            next_frame_at += len(out.frames) / self.frame_rate_hz
             await asyncio.to_thread(store.store_frames, self.db, episode_id, self.service.owner, out.rows)
             if out.ended is not None:
                 await playback
@@ -272,7 +275,7 @@ class EpisodeRunner:
             )
         )
         for index, image in enumerate(out.frames):
-            delay = start + index / FRAME_RATE_HZ - loop.time()
+            delay = start + index / self.frame_rate_hz - loop.time()
             if delay > 0:
                 await asyncio.sleep(delay)
             await self.conn.send_frame(FrameHeader(FrameKind.LIVE, index, out.step), image)

@@ -54,6 +54,8 @@ class EpisodeAccess:
     duration_s: float
     countdown_s: float
     protocol: Protocol
+    is_synthetic: bool = False
+    """A simulated participant (interject bots): its drive may stream faster than real time."""
 
 
 def authenticate(db: Database, cache: ProtocolCache, token: str, public_id: str) -> EpisodeAccess:
@@ -81,6 +83,7 @@ def authenticate(db: Database, cache: ProtocolCache, token: str, public_id: str)
             episode.duration_s,
             ctx.protocol.episodes.countdown_s,
             ctx.protocol,
+            participant.is_synthetic,
         )
 
 

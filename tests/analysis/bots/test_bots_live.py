@@ -78,7 +78,12 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     protocol.write_text(BOT_STUDY, encoding="utf-8")
     model = export_development_network(tmp_path / "model")
     live = LiveServer(
-        protocol, f"sqlite:///{tmp_path / 'bots.sqlite3'}", tmp_path / "var", model, tmp_path / "server.log"
+        protocol,
+        f"sqlite:///{tmp_path / 'bots.sqlite3'}",
+        tmp_path / "var",
+        model,
+        tmp_path / "server.log",
+        env={"INTERJECT_SYNTHETIC_STREAM_SPEED": "4"},  # the bots' drives stream 4x faster than real time
     )
     live.start()
     yield live
