@@ -105,6 +105,36 @@ def make_vec_env(config: TrainConfig, seed_offset: int):
     return SubprocVecEnv(factories, start_method="spawn")
 
 
+def regroup_replay_buffer(buffer, n_envs: int) -> None:
+    """Re-lay an SB3 replay buffer recorded with another number of envs for ``n_envs`` envs, in place.
+
+    SB3 stores transitions as ``[buffer_size // n_envs, n_envs, ...]`` and cannot load a buffer saved with a
+    different ``n_envs``; a run that moves to more cores keeps every transition this way. The transitions are
+    laid out oldest first, so the regrouped buffer overwrites the oldest ones first, as the original would.
+    """
+    if buffer.n_envs == n_envs:
+        return
+    rows = buffer.buffer_size
+    stored = rows if buffer.full else buffer.pos
+    order = (np.arange(stored) + buffer.pos) % rows if buffer.full else np.arange(stored)
+    total = stored * buffer.n_envs
+    new_rows = (rows * buffer.n_envs) // n_envs
+    keep = min(total, new_rows * n_envs)
+    names = ["observations", "next_observations", "actions", "rewards", "dones", "timeouts"]
+    for name in names:
+        array = getattr(buffer, name, None)
+        if array is None:
+            continue
+        flat = array[order].reshape(total, *array.shape[2:])[total - keep :]
+        regrouped = np.zeros((new_rows, n_envs, *array.shape[2:]), dtype=array.dtype)
+        regrouped.reshape(new_rows * n_envs, *array.shape[2:])[:keep] = flat
+        setattr(buffer, name, regrouped)
+    buffer.buffer_size = new_rows
+    buffer.n_envs = n_envs
+    buffer.full = keep == new_rows * n_envs
+    buffer.pos = 0 if buffer.full else keep // n_envs
+
+
 def read_state(checkpoint_dir: Path) -> dict:
     """The JSON state of the checkpoint in ``checkpoint_dir``."""
     return json.loads((checkpoint_dir / CHECKPOINT_STATE).read_text())
@@ -126,7 +156,7 @@ def progress_record(model, clock: RunClock) -> dict:
     return {"steps": int(model.num_timesteps), "wall_seconds": round(clock.total(), 1), **episode_summary(model)}
 
 
-def save_checkpoint(model, config: TrainConfig, clock: RunClock, history: list[dict]) -> None:
+def save_checkpoint(model, config: TrainConfig, clock: RunClock, history: list[dict], segments: list[dict]) -> None:
     """Model (with optimizer), replay buffer and state. Every file is written under a temporary name and
     renamed into place, so a kill mid-write leaves the previous checkpoint's files intact."""
     directory = config.checkpoint_dir
@@ -141,6 +171,7 @@ def save_checkpoint(model, config: TrainConfig, clock: RunClock, history: list[d
         "hyperparameters": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config.hyper).items()},
         "wall_seconds": round(clock.total(), 1),
         "history": history,
+        "segments": segments,
     }
     (directory / ("tmp_" + CHECKPOINT_STATE)).write_text(json.dumps(state, indent=2) + "\n")
     for name in (CHECKPOINT_MODEL, CHECKPOINT_BUFFER, CHECKPOINT_STATE):
@@ -184,7 +215,7 @@ def episode_summary(model) -> dict:
     }
 
 
-def make_checkpoint_callback(config: TrainConfig, clock: RunClock, history: list[dict]):
+def make_checkpoint_callback(config: TrainConfig, clock: RunClock, history: list[dict], segments: list[dict]):
     """An SB3 callback that checkpoints every ``config.checkpoint_every`` environment steps."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -205,7 +236,7 @@ def make_checkpoint_callback(config: TrainConfig, clock: RunClock, history: list
             if mark > self.last_saved:
                 self.last_saved = mark
                 history.append(progress_record(self.model, clock))
-                save_checkpoint(self.model, config, clock, history)
+                save_checkpoint(self.model, config, clock, history, segments)
 
     return Checkpoint()
 
@@ -229,9 +260,14 @@ def train(config: TrainConfig):
         env = make_vec_env(config, seed_offset=state["steps"])
         model = DQN.load(config.checkpoint_dir / CHECKPOINT_MODEL, env=env, device="cpu")
         model.load_replay_buffer(config.checkpoint_dir / CHECKPOINT_BUFFER)
+        regroup_replay_buffer(model.replay_buffer, config.n_envs)
+        segments = state.get("segments") or [{"from_steps": 0, "n_envs": state["n_envs"]}]
     else:
         env = make_vec_env(config, seed_offset=0)
         model = build_model(config, env)
+        segments = []
+    if not segments or segments[-1]["n_envs"] != config.n_envs:
+        segments.append({"from_steps": int(model.num_timesteps), "n_envs": config.n_envs})
     try:
         remaining = config.total_steps - model.num_timesteps
         if remaining > 0:
@@ -239,11 +275,11 @@ def train(config: TrainConfig):
                 total_timesteps=remaining,
                 reset_num_timesteps=False,
                 progress_bar=config.progress,
-                callback=make_checkpoint_callback(config, clock, history),
+                callback=make_checkpoint_callback(config, clock, history, segments),
             )
             if not history or history[-1]["steps"] != model.num_timesteps:
                 history.append(progress_record(model, clock))
-            save_checkpoint(model, config, clock, history)
+            save_checkpoint(model, config, clock, history, segments)
     finally:
         env.close()
     return model
@@ -257,5 +293,6 @@ def export_checkpoint(checkpoint_dir: Path, out_dir: Path) -> Path:
     training = {
         key: state[key] for key in ("steps", "total_steps", "seed", "n_envs", "hyperparameters", "wall_seconds")
     }
+    training["segments"] = state.get("segments") or [{"from_steps": 0, "n_envs": state["n_envs"]}]
     training["last_episodes"] = state["history"][-1] if state["history"] else None
     return export_network(network_from_checkpoint(checkpoint_dir / CHECKPOINT_MODEL), out_dir, training)

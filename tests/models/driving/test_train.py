@@ -11,7 +11,14 @@ from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import sample_tasks
 from models.artifacts import ArtifactError
 from models.driving.artifact import load_network, read_manifest
-from models.driving.train import DQNHyperparameters, TrainConfig, export_checkpoint, read_state, train
+from models.driving.train import (
+    DQNHyperparameters,
+    TrainConfig,
+    export_checkpoint,
+    read_state,
+    regroup_replay_buffer,
+    train,
+)
 from models.mlp import BoundLibrary
 
 TINY = DQNHyperparameters(learning_starts=10, buffer_size=500, target_update_interval=10, net_arch=(32, 32))
@@ -57,6 +64,68 @@ def test_resume_continues_to_the_new_total(trained, tmp_path):
     assert model.num_timesteps == 60
     assert model.replay_buffer.size() == 60
     assert [entry["steps"] for entry in read_state(copy)["history"]] == [20, 40, 60]
+
+
+def test_resume_on_more_envs_keeps_every_transition(trained, tmp_path):
+    config, _ = trained
+    import shutil
+
+    copy = tmp_path / "wider"
+    shutil.copytree(config.checkpoint_dir, copy)
+    wider = TrainConfig(
+        total_steps=60,
+        n_envs=2,
+        seed=3,
+        checkpoint_dir=copy,
+        checkpoint_every=20,
+        resume=True,
+        progress=False,
+        hyper=TINY,
+    )
+    model = train(wider)
+    assert model.num_timesteps == 60
+    assert model.replay_buffer.n_envs == 2
+    assert model.replay_buffer.size() * 2 == 60  # SB3 counts rows of n_envs transitions
+    state = read_state(copy)
+    assert state["n_envs"] == 2
+    assert state["segments"] == [{"from_steps": 0, "n_envs": 1}, {"from_steps": 40, "n_envs": 2}]
+
+
+def _buffer(rows: int, n_envs: int, stored: int):
+    """A stand-in with the attributes of an SB3 ReplayBuffer; transition t has observation t."""
+    from types import SimpleNamespace
+
+    observations = np.full((rows, n_envs, 1), -1.0)
+    for t in range(stored):
+        observations[(t // n_envs) % rows, t % n_envs, 0] = t
+    full = stored >= rows * n_envs
+    pos = (stored // n_envs) % rows
+    return SimpleNamespace(
+        buffer_size=rows,
+        n_envs=n_envs,
+        pos=pos,
+        full=full,
+        observations=observations,
+        next_observations=observations + 0.5,
+        actions=np.zeros((rows, n_envs, 1)),
+        rewards=np.zeros((rows, n_envs)),
+        dones=np.zeros((rows, n_envs)),
+        timeouts=np.zeros((rows, n_envs)),
+    )
+
+
+@pytest.mark.parametrize("stored", [6, 12, 17])
+def test_regrouping_keeps_transitions_oldest_first(stored):
+    buffer = _buffer(rows=12, n_envs=1, stored=stored)
+    kept = sorted(v for v in buffer.observations.ravel() if v >= 0)
+    regroup_replay_buffer(buffer, 2)
+    assert buffer.buffer_size == 6 and buffer.n_envs == 2
+    assert buffer.observations.shape == (6, 2, 1)
+    layout = buffer.observations.reshape(-1)
+    np.testing.assert_array_equal(layout[: len(kept)], kept)  # oldest first
+    np.testing.assert_array_equal(buffer.next_observations.reshape(-1)[: len(kept)], np.array(kept) + 0.5)
+    assert buffer.full == (len(kept) == 12)
+    assert buffer.pos == (0 if buffer.full else len(kept) // 2)
 
 
 def test_export_loads_through_the_library_loader(trained, tmp_path, rng):
