@@ -32,6 +32,7 @@ from backend.server.db.models import (
     Episode,
     Participant,
     Query,
+    StepFeatures,
     Study,
     SurveyAnswer,
 )
@@ -122,6 +123,12 @@ EXPORT_TABLES: dict[str, ExportTable] = {
             _table(EgoFrame),
             "The ego car's kinematics at every simulation frame (15 Hz).",
             _via_episode(_table(EgoFrame)),
+        ),
+        ExportTable(
+            "step_features",
+            _table(StepFeatures),
+            "What the driving reward read at every executed policy step (1 Hz), to score a drive under any task.",
+            _via_episode(_table(StepFeatures)),
         ),
         ExportTable(
             "decisions",

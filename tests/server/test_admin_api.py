@@ -14,8 +14,10 @@ import pyarrow.parquet as pq
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from sqlalchemy import select
 
 from backend.server.app import create_app
+from backend.server.db.models import Episode, StepFeatures
 from backend.server.export import EXPORT_TABLES
 from backend.server.protocol import LoadedProtocol, parse_protocol
 from backend.server.services.studies import StudyChangedError
@@ -124,6 +126,40 @@ def test_exports_are_stamped_documented_and_free_of_secrets(client: TestClient, 
     assert answers.num_rows == sum(len(a) for w in walked for a in w.answers.values())
     field = answers.schema.field("page_time_ms")
     assert b"[ms]" in field.metadata[b"description"]
+
+
+def test_step_features_are_exported_with_an_empty_gap_for_no_car_ahead(
+    client: TestClient, small_app: FastAPI, walked: list[Walk]
+):
+    with small_app.state.interject.db.session(write=True) as session:
+        episode_id = session.scalars(select(Episode.id).order_by(Episode.id)).first()
+        session.add_all(
+            StepFeatures(
+                episode_id=episode_id,
+                step_index=step,
+                collision=0.0,
+                lane=2,
+                forward_speed_m_s=24.5,
+                gap_m=gap,
+                lane_change=float(step),
+                acceleration_change=0.0,
+                on_road=1.0,
+            )
+            for step, gap in enumerate([None, 31.25])
+        )
+        session.commit()
+    dictionary = {
+        t["name"]: t for t in client.get(f"{ADMIN}/data-dictionary", headers=admin_headers()).json()["tables"]
+    }
+    columns = {c["name"]: c for c in dictionary["step_features"]["columns"]}
+    assert (columns["gap_m"]["type"], columns["lane"]["type"]) == ("float", "integer")
+    assert "[m]" in columns["gap_m"]["description"] and "no car ahead" in columns["gap_m"]["description"]
+    parquet = client.get(f"{ADMIN}/studies/small/export/step_features?format=parquet", headers=admin_headers())
+    table = pq.read_table(io.BytesIO(parquet.content))
+    assert table.column("gap_m").to_pylist() == [None, 31.25]
+    assert table.column("step_index").to_pylist() == [0, 1]
+    csv = client.get(f"{ADMIN}/studies/small/export/step_features", headers=admin_headers())
+    assert pa_csv.read_csv(io.BytesIO(csv.content)).column("gap_m").to_pylist() == [None, 31.25]
 
 
 def test_export_bundle_holds_everything(client: TestClient, walked: list[Walk]):

@@ -1,17 +1,20 @@
-"""Migrations match the models on both backends; SQLite runs in WAL mode with foreign keys enforced."""
+"""Migrations match the models on both backends, and the newest one applies to (and comes off) a database
+with data; SQLite runs in WAL mode with foreign keys enforced."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
+from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from sqlalchemy import text
+from sqlalchemy import inspect, text
 from sqlalchemy.exc import IntegrityError
 
+from backend.server.db.base import utcnow
 from backend.server.db.engine import Database
-from backend.server.db.migrate import current_revision, head_revision, upgrade_database
+from backend.server.db.migrate import alembic_config, current_revision, head_revision, upgrade_database
 from backend.server.db.models import Base
 
 
@@ -25,6 +28,47 @@ def test_migrations_create_exactly_the_models(database_url: str):
         with database.engine.connect() as connection:
             context = MigrationContext.configure(connection, opts={"compare_type": True})
             assert compare_metadata(context, Base.metadata) == []
+    finally:
+        database.dispose()
+
+
+def test_0005_adds_step_features_to_a_database_with_data_and_comes_off_again(database_url: str):
+    database = Database(database_url)
+    try:
+        with database.engine.begin() as connection:
+            command.upgrade(alembic_config(connection), "0004")
+        with database.engine.begin() as connection:
+            connection.execute(
+                text(
+                    "INSERT INTO studies (slug, title, protocol_text, protocol_sha256, is_open, created_at)"
+                    " VALUES ('s', 'S', 'slug: s', :sha, true, :now)"
+                ),
+                {"sha": "0" * 64, "now": utcnow()},
+            )
+        upgrade_database(database.engine)
+        assert current_revision(database.engine) == head_revision()
+        columns = {column["name"]: column for column in inspect(database.engine).get_columns("step_features")}
+        assert list(columns) == [
+            "episode_id",
+            "step_index",
+            "collision",
+            "lane",
+            "forward_speed_m_s",
+            "gap_m",
+            "lane_change",
+            "acceleration_change",
+            "on_road",
+        ]
+        assert [name for name, column in columns.items() if column["nullable"]] == ["gap_m"]
+        if database.engine.dialect.name == "postgresql":  # SQLite keeps no column comments
+            assert all(column["comment"] for column in columns.values())
+        with database.engine.connect() as connection:
+            assert connection.execute(text("SELECT slug FROM studies")).scalar_one() == "s"
+        with database.engine.begin() as connection:
+            command.downgrade(alembic_config(connection), "0004")
+        assert "step_features" not in inspect(database.engine).get_table_names()
+        upgrade_database(database.engine)
+        assert "step_features" in inspect(database.engine).get_table_names()
     finally:
         database.dispose()
 

@@ -2,8 +2,8 @@
 
 The comments are the data dictionary of the exports (:mod:`backend.server.export`). Rows that hold
 secrets keep only their hash (``token_sha256``, ``code_sha256``). Tables written during episodes
-(``ego_frames``, ``decisions``, ``queries``) are filled by the episode workers; the rest by the
-participant and admin APIs.
+(``ego_frames``, ``step_features``, ``decisions``, ``queries``) are filled by the episode workers; the rest
+by the participant and admin APIs.
 """
 
 from __future__ import annotations
@@ -260,6 +260,35 @@ class EgoFrame(Base):
     action: Mapped[int | None] = mapped_column(Integer, comment="Meta-action in effect (0..4), empty before the first.")
     crashed: Mapped[bool] = mapped_column(Boolean, comment="The ego car has collided.")
     on_road: Mapped[bool] = mapped_column(Boolean, comment="The ego car is on the road.")
+
+
+class StepFeatures(Base):
+    """What the driving reward reads at the end of each executed policy step, before any task.
+
+    One row per executed 1 Hz step (``backend.envs.highway.RewardFeatures``), so an episode can be scored
+    afterwards under any task, e.g. the participant's stated preferences: ``task_reward`` of a row is exactly
+    the reward the env would have paid under that task.
+    """
+
+    __tablename__ = "step_features"
+
+    episode_id: Mapped[int] = mapped_column(ForeignKey("episodes.id"), primary_key=True, comment="Episode.")
+    step_index: Mapped[int] = mapped_column(
+        Integer, primary_key=True, comment="Executed policy step (1 Hz), from 0; its ego frames are 15 k .. 15 k + 14."
+    )
+    collision: Mapped[float] = mapped_column(Float, comment="1 if the ego car has collided, else 0.")
+    lane: Mapped[int] = mapped_column(Integer, comment="Target lane of the ego car, 0 = leftmost.")
+    forward_speed_m_s: Mapped[float] = mapped_column(Float, comment="Ego speed times cos(heading) [m/s].")
+    gap_m: Mapped[float | None] = mapped_column(
+        Float, comment="Distance to the car ahead in the ego lane [m]; empty: no car ahead (an infinite gap)."
+    )
+    lane_change: Mapped[float] = mapped_column(Float, comment="1 if the step began a lane change, else 0.")
+    acceleration_change: Mapped[float] = mapped_column(
+        Float, comment="1 if the step changed the longitudinal command to faster or slower, else 0."
+    )
+    on_road: Mapped[float] = mapped_column(
+        Float, comment="1 if the ego car is on the road, else 0 (multiplies the reward)."
+    )
 
 
 class Decision(Base):

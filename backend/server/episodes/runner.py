@@ -148,7 +148,9 @@ class EpisodeRunner:
             )
             try:
                 handle, resume = await self.service.pool.open(spec, history)
-                await asyncio.to_thread(store.store_frames, self.db, episode_id, self.service.owner, resume.rows)
+                await asyncio.to_thread(
+                    store.store_frames, self.db, episode_id, self.service.owner, resume.rows, resume.features
+                )
                 await self._hello(resume, resumed=bool(history) or attempts > 1)
                 self._tasks = [
                     asyncio.create_task(self._drive(handle, resume)),
@@ -253,7 +255,9 @@ class EpisodeRunner:
             next_frame_at = max(next_frame_at, loop.time())
             playback = asyncio.create_task(self._play(decision, out, next_frame_at))
             next_frame_at += len(out.frames) / self.frame_rate_hz
-            await asyncio.to_thread(store.store_frames, self.db, episode_id, self.service.owner, out.rows)
+            await asyncio.to_thread(
+                store.store_frames, self.db, episode_id, self.service.owner, out.rows, [out.features]
+            )
             if out.ended is not None:
                 await playback
                 await self._end(out.ended, out.rows[-1].t_s if out.rows else decision.t_s)

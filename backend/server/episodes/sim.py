@@ -15,7 +15,7 @@ import numpy as np
 
 from backend.agent import OnlineAgent
 from backend.envs.frames import FrameEncoder
-from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.highway import InterjectHighwayEnv, RewardFeatures
 from backend.envs.tasks import default_task, encode_tasks, sample_tasks
 from backend.querying import Decision, RepeatRule, make_discrete_strategy
 from backend.server.episodes.spec import (
@@ -23,6 +23,7 @@ from backend.server.episodes.spec import (
     DecisionOut,
     EgoState,
     EpisodeSpec,
+    FeatureRow,
     FrameRow,
     OptionOutcome,
     ResumeOut,
@@ -37,6 +38,20 @@ _SIDE_STREAM = 1
 
 class ReplayMismatchError(RuntimeError):
     """A stored decision differs from the one the replay recomputes (another model, or corrupted data)."""
+
+
+def feature_row(step_index: int, features: RewardFeatures) -> FeatureRow:
+    """The ``step_features`` row of a step's reward features (an infinite gap, no car ahead, becomes None)."""
+    return FeatureRow(
+        step_index=step_index,
+        collision=float(features.collision),
+        lane=int(features.lane),
+        forward_speed_m_s=float(features.forward_speed),
+        gap_m=float(features.gap) if np.isfinite(features.gap) else None,
+        lane_change=float(features.lane_change),
+        acceleration_change=float(features.acceleration_change),
+        on_road=float(features.on_road),
+    )
 
 
 def hypothesis_library(network: TaskConditionedMLP, seed: int, count: int) -> BoundLibrary:
@@ -178,10 +193,10 @@ class EpisodeSim:
     # -- stepping -------------------------------------------------------------------------------------------
 
     def execute(self, action: int, frames: bool = True) -> StepOut:
-        """One decision step (15 sub-steps) with ``action``: live frames, ego rows, and the next state."""
+        """One decision step (15 sub-steps) with ``action``: live frames, ego rows, reward features, the next state."""
         env = self.env
         env.capture_frames = frames and self.spec.render
-        obs, _, terminated, truncated, _ = env.step(int(action))
+        obs, _, terminated, truncated, info = env.step(int(action))
         encoded = self.encoder.encode_all(env.frames) if env.capture_frames else []
         rows = [
             FrameRow(
@@ -201,13 +216,14 @@ class EpisodeSim:
             for k, sub in enumerate(env.substeps)
         ]
         step = self.step_index
+        features = feature_row(step, info["features"])
         self.step_index += 1
         self.sub_index = 0
         self._open = None
         self.ended = "crashed" if terminated else "time_up" if truncated else None
         if self.ended is None:
             self.agent.observe(obs)
-        return StepOut(step, int(action), encoded, rows, self.ended)
+        return StepOut(step, int(action), encoded, rows, self.ended, features)
 
     def still(self) -> bytes | None:
         """The current state as one encoded picture."""
@@ -218,6 +234,7 @@ class EpisodeSim:
     def replay(self, history: list[StoredDecision]) -> ResumeOut:
         """Redo the stored decisions in order (recomputing and checking each); stop before an open query."""
         rows: list[FrameRow] = []
+        features: list[FeatureRow] = []
         forced: DecisionOut | None = None
         for index, stored in enumerate(history):
             if (stored.step, stored.sub) != (self.step_index, self.sub_index):
@@ -241,9 +258,19 @@ class EpisodeSim:
                 else:
                     self._open = None  # the runner asks again at this very decision
                 continue
-            rows += self.execute(out.action, frames=False).rows
+            step = self.execute(out.action, frames=False)
+            rows += step.rows
+            features.append(step.features)
             if self.ended is not None:
                 break
         return ResumeOut(
-            self.step_index, self.sub_index, self.t_s, rows, self.still(), self.ended, self.frame_size, self.ego
+            self.step_index,
+            self.sub_index,
+            self.t_s,
+            rows,
+            self.still(),
+            self.ended,
+            self.frame_size,
+            self.ego,
+            features,
         )

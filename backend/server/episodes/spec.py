@@ -108,8 +108,26 @@ class FrameRow:
 
 
 @dataclass(frozen=True)
+class FeatureRow:
+    """What the reward read at the end of one executed step (a row of ``step_features``).
+
+    The fields of ``backend.envs.highway.RewardFeatures`` with units in their names; ``gap_m`` is None where
+    the env reports an infinite gap (no car ahead).
+    """
+
+    step_index: int
+    collision: float
+    lane: int
+    forward_speed_m_s: float
+    gap_m: float | None
+    lane_change: float
+    acceleration_change: float
+    on_road: float
+
+
+@dataclass(frozen=True)
 class StepOut:
-    """One executed decision step: its live frames, the ego rows, and whether the episode ended."""
+    """One executed decision step: its live frames, the ego rows, its reward features, whether the episode ended."""
 
     step: int
     action: int
@@ -117,6 +135,8 @@ class StepOut:
     rows: list[FrameRow]
     ended: str | None
     """None while running, else ``time_up`` or ``crashed``."""
+    features: FeatureRow
+    """What the step's reward read (the env's ``info["features"]``)."""
 
 
 @dataclass(frozen=True)
@@ -131,3 +151,5 @@ class ResumeOut:
     ended: str | None
     frame_size: tuple[int, int]
     ego: EgoState
+    features: list[FeatureRow]
+    """The reward features of every replayed step."""

@@ -1,16 +1,18 @@
-"""The episode tables, as the runner writes them: leases, decisions, queries, answers, ego frames, events.
+"""The episode tables, as the runner writes them: leases, decisions, queries, answers, ego frames, step
+features, events.
 
 Blocking SQLAlchemy calls, run off the event loop (``asyncio.to_thread``). Each function is one
 transaction; an answer is committed before the runner acknowledges it. Every write of a running episode
 names its lease ``owner`` and first holds the lease in the same transaction (:mod:`.lease`), so a process
 that lost the episode to another one cannot write to it any more. Writes are idempotent where a
 retry or a resumed episode can repeat them: a decision is keyed by (episode, step, sub), a query by its
-decision, ego frames by their index, an answer by the query (same answer again: a duplicate; another
-answer: a conflict).
+decision, ego frames and step features by their index, an answer by the query (same answer again: a
+duplicate; another answer: a conflict).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -29,9 +31,10 @@ from backend.server.db.models import (
     Query,
     QueryStatus,
     ScreenSide,
+    StepFeatures,
 )
 from backend.server.episodes import lease
-from backend.server.episodes.spec import DecisionOut, EpisodeSpec, FrameRow, StoredDecision
+from backend.server.episodes.spec import DecisionOut, EpisodeSpec, FeatureRow, FrameRow, StoredDecision
 from backend.server.errors import AuthenticationError, ConflictError
 from backend.server.protocol import Condition, Protocol
 from backend.server.services.context import load_context
@@ -323,15 +326,26 @@ def time_out_query(
             _decision(session, episode_id, forced, now)
 
 
-def store_frames(db: Database, episode_id: int, owner: str, rows: list[FrameRow]) -> None:
-    """Insert the ego rows not stored yet (a resumed episode replays steps whose rows may exist)."""
-    if not rows:
+def store_frames(
+    db: Database, episode_id: int, owner: str, rows: list[FrameRow], features: Sequence[FeatureRow] = ()
+) -> None:
+    """Insert the ego rows and step features not stored yet, in one transaction under the lease.
+
+    A resumed episode replays steps whose rows may exist: only rows past the last stored frame, and steps past
+    the last stored step, are written.
+    """
+    if not rows and not features:
         return
     with db.session(write=True) as session:
         lease.hold(session, episode_id, owner)
         stored = session.scalar(select(func.max(EgoFrame.frame_index)).where(EgoFrame.episode_id == episode_id))
         start = -1 if stored is None else stored
         session.add_all(EgoFrame(episode_id=episode_id, **row.__dict__) for row in rows if row.frame_index > start)
+        stored = session.scalar(select(func.max(StepFeatures.step_index)).where(StepFeatures.episode_id == episode_id))
+        start = -1 if stored is None else stored
+        session.add_all(
+            StepFeatures(episode_id=episode_id, **row.__dict__) for row in features if row.step_index > start
+        )
 
 
 def finish(

@@ -11,6 +11,7 @@ export const EXPORT_TABLES = [
   "survey_answers",
   "episodes",
   "ego_frames",
+  "step_features",
   "decisions",
   "queries",
   "client_events",

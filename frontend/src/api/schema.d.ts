@@ -653,7 +653,7 @@ export interface components {
          * ExportTableName
          * @enum {string}
          */
-        ExportTableName: "studies" | "participants" | "entry_links" | "condition_assignments" | "survey_answers" | "episodes" | "ego_frames" | "decisions" | "queries" | "client_events";
+        ExportTableName: "studies" | "participants" | "entry_links" | "condition_assignments" | "survey_answers" | "episodes" | "ego_frames" | "step_features" | "decisions" | "queries" | "client_events";
         /** HealthPublic */
         HealthPublic: {
             /**

@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
 
 from backend.envs.frames import decode
+from backend.envs.highway import RewardFeatures, task_reward
+from backend.envs.tasks import default_task
 from backend.server.episodes.sim import EpisodeSim, ReplayMismatchError
 from backend.server.episodes.spec import STEP_FRAMES, EpisodeSpec, StoredDecision
 from backend.server.ws.messages import FrameHeader, FrameKind
 from tests.devmodel import development_network
-from tests.server.episodes.offline import run_offline
+from tests.server.episodes.offline import drive_offline, run_offline
 
 NETWORK = development_network()
 
@@ -48,10 +51,13 @@ def test_an_episode_is_a_function_of_its_spec_and_answers():
 
 @pytest.mark.parametrize("cut", [1, 2, 4, 6])
 def test_replay_of_a_prefix_then_continuing_equals_the_uninterrupted_run(cut: int):
-    _, history, rows = run_offline(spec(), NETWORK)
+    _, history, steps = drive_offline(spec(), NETWORK)
+    rows = [row for step in steps for row in step.rows]
     resumed = EpisodeSim(spec(), NETWORK)
     resume = resumed.replay(history[:cut])
     assert resume.rows == rows[: len(resume.rows)]
+    assert resume.features == [step.features for step in steps[: len(resume.features)]]
+    assert len(resume.rows) == STEP_FRAMES * len(resume.features)
     continued = resume.rows
     while resumed.ended is None:
         decision = resumed.decide(previews=False)
@@ -60,6 +66,42 @@ def test_replay_of_a_prefix_then_continuing_equals_the_uninterrupted_run(cut: in
             continue
         continued += resumed.execute(decision.action, frames=False).rows
     assert continued == rows
+
+
+def test_each_step_carries_the_reward_features_the_env_reports():
+    sim = EpisodeSim(spec(), NETWORK)
+    reported: list[tuple[float, RewardFeatures]] = []
+    env_step = sim.env.step
+
+    def step(action: int):
+        obs, reward, terminated, truncated, info = env_step(action)
+        reported.append((reward, info["features"]))
+        return obs, reward, terminated, truncated, info
+
+    sim.env.step = step
+    steps = []
+    while sim.ended is None:
+        decision = sim.decide(previews=False)
+        if decision.kind == "query":
+            sim.answer(min(decision.pair))
+            continue
+        steps.append(sim.execute(decision.action, frames=False))
+    assert [out.features.step_index for out in steps] == list(range(5))
+    for out, (reward, features) in zip(steps, reported, strict=True):
+        row = out.features
+        assert (row.gap_m is None) == math.isinf(features.gap)
+        recorded = RewardFeatures(
+            collision=row.collision,
+            lane=row.lane,
+            forward_speed=row.forward_speed_m_s,
+            gap=math.inf if row.gap_m is None else row.gap_m,
+            lane_change=row.lane_change,
+            acceleration_change=row.acceleration_change,
+            on_road=row.on_road,
+        )
+        assert recorded == features
+        assert task_reward(recorded, default_task()) == reward  # what the env paid, under the env's task
+    assert any(row.gap_m is not None for row in (out.features for out in steps))
 
 
 def test_replay_stops_before_an_open_query_and_asks_it_again():

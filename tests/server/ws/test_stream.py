@@ -2,8 +2,8 @@
 
 Whole participants drive every episode over the socket: every answer and survey item sent is stored exactly
 once, with decisions (every candidate's score), queries (pair, on-screen order, response time, belief
-before and after) and 15 Hz ego frames. A SIGKILL mid-episode loses no acknowledged answer, and the resumed
-episode's kinematics equal an uninterrupted run's.
+before and after), 15 Hz ego frames and one row of reward features per step. A SIGKILL mid-episode loses no
+acknowledged answer, and the resumed episode's kinematics and step features equal an uninterrupted run's.
 """
 
 from __future__ import annotations
@@ -25,12 +25,21 @@ from sqlalchemy import select
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection
 
-from backend.server.db.models import Decision, EgoFrame, Episode, Participant, Query, QueryStatus, SurveyAnswer
-from backend.server.episodes.spec import EpisodeSpec, FrameRow
+from backend.server.db.models import (
+    Decision,
+    EgoFrame,
+    Episode,
+    Participant,
+    Query,
+    QueryStatus,
+    StepFeatures,
+    SurveyAnswer,
+)
+from backend.server.episodes.spec import EpisodeSpec, FeatureRow, FrameRow
 from backend.server.protocol import parse_protocol
 from models.driving.artifact import load_network
 from tests.server.conftest import METHOD_WORDS
-from tests.server.episodes.offline import run_offline
+from tests.server.episodes.offline import drive_offline
 from tests.server.live import LiveServer
 from tests.server.stream_client import Drive, drive, open_stream
 from tests.server.walk import socket_finisher, strings_in, walk_participant
@@ -173,6 +182,12 @@ def test_whole_participants_over_http_and_websocket_are_stored_exactly_once(driv
                 select(EgoFrame.frame_index).where(EgoFrame.episode_id == episode.id).order_by(EgoFrame.frame_index)
             ).all()
             assert frames == list(range(60))
+            steps = session.scalars(
+                select(StepFeatures.step_index)
+                .where(StepFeatures.episode_id == episode.id)
+                .order_by(StepFeatures.step_index)
+            ).all()
+            assert steps == list(range(4))
             decisions = session.scalars(select(Decision).where(Decision.episode_id == episode.id)).all()
             assert all(np.isclose(sum(d.belief_before), 1.0) and len(d.belief_before) == 60 for d in decisions)
             for decision in decisions:
@@ -245,6 +260,16 @@ def _frame_rows(server: LiveServer, episode_id: str) -> list[FrameRow]:
         return [FrameRow(**{name: getattr(frame, name) for name in fields}) for frame in frames]
 
 
+def _feature_rows(server: LiveServer, episode_id: str) -> list[FeatureRow]:
+    with server.database.session() as session:
+        row_id = session.scalars(select(Episode.id).where(Episode.public_id == episode_id)).one()
+        steps = session.scalars(
+            select(StepFeatures).where(StepFeatures.episode_id == row_id).order_by(StepFeatures.step_index)
+        )
+        fields = FeatureRow.__dataclass_fields__
+        return [FeatureRow(**{name: getattr(step, name) for name in fields}) for step in steps]
+
+
 def test_sigkill_mid_episode_resumes_without_losing_an_acknowledged_answer(
     tmp_path: Path, database_url: str, dev_model_dir: Path
 ):
@@ -287,8 +312,9 @@ def test_sigkill_mid_episode_resumes_without_losing_an_acknowledged_answer(
                 render=False,
             )
             assert row.attempts == 2
-        _, _, uninterrupted = run_offline(spec, load_network(dev_model_dir))
-        assert _frame_rows(server, episode_id) == uninterrupted
+        _, _, uninterrupted = drive_offline(spec, load_network(dev_model_dir))
+        assert _frame_rows(server, episode_id) == [row for step in uninterrupted for row in step.rows]
+        assert _feature_rows(server, episode_id) == [step.features for step in uninterrupted]  # once per step
     finally:
         server.stop()
 
