@@ -5,7 +5,8 @@ Sources:
 - a SQLAlchemy URL (``sqlite:///var/interject.sqlite3``, ``postgresql://...``): the study's rows are selected
   through its participants, as the server's exports do;
 - an export: the zip the researcher downloads (``/api/v1/admin/studies/{slug}/export.zip``) or the folder it
-  unpacks to (``parquet/<table>.parquet``, else ``csv/<table>.csv``).
+  unpacks to (``parquet/<table>.parquet``, else ``csv/<table>.csv``); an export made before a table existed
+  (:data:`LATER_TABLES`) loads that table empty.
 
 Either way every table comes back with the ``study_slug`` and ``protocol_sha256`` columns the exports stamp on
 every row, so a number computed from it can always be traced to the exact protocol. The analysis talks to
@@ -22,8 +23,31 @@ from pathlib import Path
 import pandas as pd
 import sqlalchemy as sa
 
-TABLES = ("participants", "condition_assignments", "survey_answers", "episodes", "ego_frames", "decisions", "queries")
+TABLES = (
+    "participants",
+    "condition_assignments",
+    "survey_answers",
+    "episodes",
+    "ego_frames",
+    "step_features",
+    "decisions",
+    "queries",
+)
 STAMPS = ("study_slug", "protocol_sha256")
+#: tables added after exports were first made, with their columns: an older export loads them empty
+LATER_TABLES = {
+    "step_features": (
+        "episode_id",
+        "step_index",
+        "collision",
+        "lane",
+        "forward_speed_m_s",
+        "gap_m",
+        "lane_change",
+        "acceleration_change",
+        "on_road",
+    ),
+}
 
 
 class StudyDataError(ValueError):
@@ -64,6 +88,7 @@ _ORDER = {
     "survey_answers": ["id"],
     "episodes": ["id"],
     "ego_frames": ["episode_id", "frame_index"],
+    "step_features": ["episode_id", "step_index"],
     "decisions": ["id"],
     "queries": ["id"],
 }
@@ -122,6 +147,8 @@ def _from_export(read, names: set[str], slug: str | None) -> StudyData:
             frame = pd.read_parquet(io.BytesIO(read(f"parquet/{name}.parquet")))
         elif f"csv/{name}.csv" in names:
             frame = pd.read_csv(io.BytesIO(read(f"csv/{name}.csv")))
+        elif name in LATER_TABLES:
+            frame = pd.DataFrame(columns=[*STAMPS, *LATER_TABLES[name]])
         else:
             raise StudyDataError(f"the export has no table {name!r}")
         tables[name] = frame.sort_values(_ORDER[name], kind="stable").reset_index(drop=True)

@@ -11,7 +11,13 @@ Every measure uses the participant's non-practice, completed episodes of that co
   as at the previous decision step (mean over the episodes). Every query decision counts, also one whose
   answer the robot reused without showing it (repeat rule ``reuse``), since the robot did ask it.
 - the five Likert items of the block survey (1..7), under their protocol item ids;
-- ``crash_rate``: fraction of episodes in which the ego car collided.
+- ``crash_rate``: fraction of episodes in which the ego car collided;
+- ``return_stated``: the episode's return under the participant's stated preferences, mean over the episodes:
+  the sum over its executed policy steps (``step_features``) of
+  ``task_reward(features, task_from_preferences(stated))``, the reward the env pays, normalized to [0, 1] per
+  step as the env's configuration does (``normalize_reward``), had its task been the stated one
+  (:func:`backend.envs.tasks.task_from_preferences`); only participants whose pre-survey states a lane, a speed
+  and a priority, and only episodes with stored step features (studies run before the table existed have none).
 
 Result: a long DataFrame with columns ``participant, condition, metric, value, synthetic, protocol_sha256``;
 ``synthetic`` marks simulated participants (``interject bots``), so they are never mistaken for people.
@@ -21,8 +27,11 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from pydantic import ValidationError
 
 from analysis.data import StudyData
+from backend.envs.highway import RewardFeatures, task_reward
+from backend.envs.tasks import DrivingTask, StatedPreferences, task_from_preferences
 
 LIKERT_ITEMS = ("important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well")
 METRIC_COLUMNS = ("participant", "condition", "metric", "value", "synthetic", "protocol_sha256")
@@ -108,6 +117,7 @@ def participant_metrics(data: StudyData) -> pd.DataFrame:
         rows.append((participant, condition, "repetitive", float(group["repetitive"].mean())))
         rows.append((participant, condition, "crash_rate", float(group["crashed"].mean())))
     rows += _adherence_rows(data, episodes)
+    rows += _return_rows(data, episodes)
     rows += _likert_rows(data)
     frame = pd.DataFrame(rows, columns=["participant", "condition", "metric", "value"])
     frame["synthetic"] = frame["participant"].isin(synthetic_participants(data))
@@ -132,6 +142,57 @@ def _adherence_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, 
         if stated["priority"] == "lane" and np.isfinite(stated["preferred_lane"]):
             in_lane = group["lane_index"].to_numpy() == int(stated["preferred_lane"])
             rows.append((participant, condition, "lane_adherence", float(in_lane.mean())))
+    return rows
+
+
+def stated_task(stated: pd.Series) -> DrivingTask | None:
+    """The task of a :func:`stated_preferences` row, or None if the answers are missing or out of range."""
+    try:
+        preferences = StatedPreferences(
+            preferred_lane=int(stated["preferred_lane"]),
+            preferred_speed=float(stated["preferred_speed_m_s"]),
+            priority=stated["priority"],
+        )
+    except (TypeError, ValueError, ValidationError):  # NaN (unanswered) fails int(); pydantic checks the rest
+        return None
+    return task_from_preferences(preferences)
+
+
+def reward_features(steps: pd.DataFrame) -> list[RewardFeatures]:
+    """The env's reward features of ``step_features`` rows, in row order (an empty gap: no car ahead, infinite)."""
+    gaps = pd.to_numeric(steps["gap_m"], errors="coerce").fillna(np.inf).to_numpy(dtype=float)
+    return [
+        RewardFeatures(
+            collision=float(row.collision),
+            lane=int(row.lane),
+            forward_speed=float(row.forward_speed_m_s),
+            gap=float(gap),
+            lane_change=float(row.lane_change),
+            acceleration_change=float(row.acceleration_change),
+            on_road=float(row.on_road),
+        )
+        for row, gap in zip(steps.itertuples(index=False), gaps, strict=True)
+    ]
+
+
+def episode_return(steps: pd.DataFrame, task: DrivingTask) -> float:
+    """Sum over an episode's ``step_features`` rows of the normalized reward the env pays under ``task``."""
+    ordered = steps.sort_values("step_index", kind="stable")
+    return float(sum(task_reward(features, task) for features in reward_features(ordered)))
+
+
+def _return_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
+    preferences = stated_preferences(data).set_index("participant")
+    steps = data["step_features"].merge(episodes[["episode_id", "participant", "condition"]], on="episode_id")
+    rows = []
+    for (participant, condition), group in steps.groupby(["participant", "condition"], sort=True):
+        if participant not in preferences.index:
+            continue
+        task = stated_task(preferences.loc[participant])
+        if task is None:
+            continue
+        returns = [episode_return(episode, task) for _, episode in group.groupby("episode_id", sort=True)]
+        rows.append((participant, condition, "return_stated", float(np.mean(returns))))
     return rows
 
 

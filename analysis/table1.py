@@ -4,6 +4,8 @@ For every measure, conditions are compared pairwise with the paired Wilcoxon sig
 participants who have the measure in both conditions, Holm-adjusted within the measure
 (:func:`analysis.stats.compare_conditions`). The best mean is marked, together with every condition not
 significantly different from it (adjusted p >= 0.05), as the paper marks "best up to significance".
+A column whose measure the data lacks is left out; the last one (``return_stated``) is not the paper's and
+follows its columns.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ TABLE1_COLUMNS = (
     Column("queries", "Queries", False, 2),
     Column("repetitive", "Repetitive", False, 2),
     Column("crash_rate", "Crash rate", False, 2),
+    Column("return_stated", "Return (stated)", True, 2),
 )
 
 

@@ -2,25 +2,29 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
+from backend.envs.highway import RewardFeatures
 from backend.server.db import models as m
 from backend.server.db.base import Base
 
 
 @dataclass
 class EpisodeSpec:
-    """One episode: per-frame (lane, speed, crashed) and its query decisions (step, sub, a, b, shown)."""
+    """One episode: per-frame (lane, speed, crashed), its query decisions (step, sub, a, b, shown) and the
+    reward features of its executed steps (rows of ``step_features``, an infinite gap stored empty)."""
 
     condition: str
     block_index: int
     episode_index: int = 0
     frames: list[tuple[int, float, bool]] = field(default_factory=list)
     query_decisions: list[tuple[int, int, int, int, bool]] = field(default_factory=list)
+    steps: list[RewardFeatures] = field(default_factory=list)
     status: str = "completed"
     practice: bool = False
 
@@ -142,6 +146,20 @@ def build_database(path: Path, participants: list[ParticipantSpec], slug: str = 
                             action=1,
                             crashed=crashed,
                             on_road=True,
+                        )
+                    )
+                for index, features in enumerate(episode.steps):
+                    session.add(
+                        m.StepFeatures(
+                            episode_id=row.id,
+                            step_index=index,
+                            collision=features.collision,
+                            lane=features.lane,
+                            forward_speed_m_s=features.forward_speed,
+                            gap_m=features.gap if math.isfinite(features.gap) else None,
+                            lane_change=features.lane_change,
+                            acceleration_change=features.acceleration_change,
+                            on_road=features.on_road,
                         )
                     )
                 for step, sub, a, b, shown in episode.query_decisions:

@@ -2,14 +2,32 @@
 
 from __future__ import annotations
 
+import math
+import zipfile
+
 import pandas as pd
 import pytest
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
 
 from analysis.data import StudyDataError, load_study
 from analysis.metrics import participant_metrics, repetitive_count
+from backend.envs.highway import RewardFeatures
+from backend.server.db.base import utcnow
+from backend.server.db.models import Study
+from backend.server.export import export_bundle
 from tests.analysis.factories import EpisodeSpec, ParticipantSpec, build_database
 
 ORDER = ["ours", "uncertainty", "random"]
+
+# Step features, scored below by hand under each participant's stated task (task_from_preferences): speed
+# priority gives lane 0.075, speed 0.5; lane priority lane 0.3, speed 0.2; both: tolerance 7 m/s, lane-change
+# and acceleration-change penalties 0.1, following distance 30 m; collision and following weigh -1. The
+# normalized reward is (sum - low) / (high - low) x on_road with low = -2.2 and high = the two positive weights.
+AT_PREFERENCE = RewardFeatures(0.0, 3, 25.0, math.inf, 0.0, 0.0, 1.0)
+ONE_LANE_OFF_SLOW_CLOSE = RewardFeatures(0.0, 2, 18.0, 15.0, 1.0, 0.0, 1.0)
+OFF_ROAD_CRASH = RewardFeatures(1.0, 3, 25.0, math.inf, 0.0, 0.0, 0.0)
+TWO_LANES_OFF_FAST_ACCELERATING = RewardFeatures(0.0, 3, 28.0, 60.0, 0.0, 1.0, 1.0)
 
 
 def speed_person() -> ParticipantSpec:
@@ -28,8 +46,11 @@ def speed_person() -> ParticipantSpec:
                 0,
                 frames=[(3, 20.0, False), (3, 30.0, False)],
                 query_decisions=[(0, 0, 0, 1, True), (1, 0, 1, 0, True)],
+                steps=[AT_PREFERENCE, ONE_LANE_OFF_SLOW_CLOSE],
             ),
-            EpisodeSpec("ours", 0, 1, frames=[(2, 25.0, False), (2, 27.0, True)], query_decisions=[]),
+            EpisodeSpec(
+                "ours", 0, 1, frames=[(2, 25.0, False), (2, 27.0, True)], query_decisions=[], steps=[OFF_ROAD_CRASH]
+            ),
             # uncertainty: asks (3,4) at steps 2, 3 (reused, not shown) and 4 -> 2 repetitive, 2 shown
             EpisodeSpec(
                 "uncertainty",
@@ -39,10 +60,23 @@ def speed_person() -> ParticipantSpec:
                 query_decisions=[(2, 0, 3, 4, True), (3, 0, 3, 4, False), (4, 0, 4, 3, True)],
             ),
             # a practice episode and an abandoned one never count
-            EpisodeSpec("random", 2, 0, frames=[(0, 40.0, True)], practice=True, query_decisions=[(0, 0, 0, 1, True)]),
-            EpisodeSpec("random", 2, 1, frames=[(0, 40.0, True)], status="abandoned"),
             EpisodeSpec(
-                "random", 2, 2, frames=[(1, 24.0, False)], query_decisions=[(0, 0, 0, 2, True), (0, 1, 1, 2, True)]
+                "random",
+                2,
+                0,
+                frames=[(0, 40.0, True)],
+                practice=True,
+                query_decisions=[(0, 0, 0, 1, True)],
+                steps=[OFF_ROAD_CRASH],
+            ),
+            EpisodeSpec("random", 2, 1, frames=[(0, 40.0, True)], status="abandoned", steps=[OFF_ROAD_CRASH]),
+            EpisodeSpec(
+                "random",
+                2,
+                2,
+                frames=[(1, 24.0, False)],
+                query_decisions=[(0, 0, 0, 2, True), (0, 1, 1, 2, True)],
+                steps=[AT_PREFERENCE],
             ),
         ],
     )
@@ -56,7 +90,13 @@ def lane_person() -> ParticipantSpec:
         preferred_speed=28.0,
         order=["random", "ours", "uncertainty"],
         episodes=[
-            EpisodeSpec("ours", 1, 0, frames=[(1, 20.0, False), (1, 21.0, False), (0, 22.0, False), (2, 23.0, False)])
+            EpisodeSpec(
+                "ours",
+                1,
+                0,
+                frames=[(1, 20.0, False), (1, 21.0, False), (0, 22.0, False), (2, 23.0, False)],
+                steps=[TWO_LANES_OFF_FAST_ACCELERATING],
+            )
         ],
     )
 
@@ -111,6 +151,43 @@ def test_crash_rate_and_likert(metrics):
     assert value(metrics, "p-speed", "random", "important_points") == 2
     assert value(metrics, "p-speed", "ours", "drove_well") == 5
     assert set(metrics["protocol_sha256"]) == {"ab" * 32}
+
+
+def test_return_under_the_stated_preferences(metrics):
+    # speed person (lane 3, 25 m/s): at the preference 0.075 + 0.5 = high -> 1; one lane off (0.075 x 2/3),
+    # 7 m/s slow (speed part 0), 15 m ahead (-1 x 0.5), a lane change (-0.1): -0.55 -> 1.65 / 2.775; off the
+    # road: 0. Ours: episodes (1 + 1.65 / 2.775) and 0; random: 1 (practice and abandoned excluded).
+    assert value(metrics, "p-speed", "ours", "return_stated") == pytest.approx((1 + 1.65 / 2.775) / 2)
+    assert value(metrics, "p-speed", "random", "return_stated") == pytest.approx(1.0)
+    # no step features stored for the uncertainty episode: no return
+    assert metrics[(metrics.condition == "uncertainty") & (metrics.metric == "return_stated")].empty
+    # lane person (lane 1, 28 m/s): two lanes off (0.3 / 3), at speed (0.2), 60 m ahead (0), a command change
+    # (-0.1): 0.2 -> (0.2 + 2.2) / 2.7
+    assert value(metrics, "p-lane", "ours", "return_stated") == pytest.approx(2.4 / 2.7)
+
+
+def test_the_export_gives_the_metrics_the_database_does(tmp_path):
+    url = build_database(tmp_path / "study.sqlite3", [speed_person(), lane_person()])
+    engine = sa.create_engine(url)
+    with Session(engine) as session:
+        study = session.scalars(sa.select(Study)).one()
+        bundle = export_bundle(session, study, utcnow())
+    engine.dispose()
+    (tmp_path / "export.zip").write_bytes(bundle)
+    from_export = load_study(tmp_path / "export.zip")
+    steps = from_export["step_features"]
+    assert len(steps) == 7 and steps["gap_m"].isna().sum() == 5  # no car ahead: an empty gap
+    expected = participant_metrics(load_study(url))
+    pd.testing.assert_frame_equal(participant_metrics(from_export), expected)
+
+    folder = tmp_path / "older"  # an export from before step_features existed
+    with zipfile.ZipFile(tmp_path / "export.zip") as archive:
+        archive.extractall(folder)
+    (folder / "csv" / "step_features.csv").unlink()
+    (folder / "parquet" / "step_features.parquet").unlink()
+    older = participant_metrics(load_study(folder))
+    assert older[older.metric == "return_stated"].empty
+    pd.testing.assert_frame_equal(older, expected[expected.metric != "return_stated"].reset_index(drop=True))
 
 
 def test_unknown_study_and_bad_source(tmp_path):

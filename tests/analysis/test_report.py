@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -9,6 +11,7 @@ from analysis.data import load_study
 from analysis.metrics import participant_metrics
 from analysis.report import write_report
 from analysis.table1 import build_table1, to_latex, to_markdown
+from backend.envs.highway import RewardFeatures
 from tests.analysis.factories import EpisodeSpec, ParticipantSpec, build_database
 
 ORDER = ["ours", "uncertainty", "random"]
@@ -59,6 +62,20 @@ def test_table1_means_and_best_up_to_significance(url):
     assert "**6.00 ± 0.00**" in markdown
     latex = to_latex(table)
     assert "\\toprule" in latex and "\\textbf{6.00 $\\pm$ 0.00}" in latex
+
+
+def test_the_return_under_stated_preferences_follows_the_papers_columns(url, tmp_path):
+    assert "Return (stated)" not in to_markdown(build_table1(participant_metrics(load_study(url)), ORDER))
+    with_steps = people(4)
+    for k, person in enumerate(with_steps):
+        for episode in person.episodes:  # every participant states lane 3 and 25 m/s, speed first
+            lane = {"ours": 3, "uncertainty": 2, "random": 1}[episode.condition]
+            episode.steps = [RewardFeatures(0.0, lane, 25.0 - k, math.inf, 0.0, 0.0, 1.0)] * 2
+    metrics = participant_metrics(load_study(build_database(tmp_path / "steps.sqlite3", with_steps)))
+    table = build_table1(metrics, ORDER)
+    assert to_markdown(table).splitlines()[0].endswith("| Crash rate | Return (stated) |")
+    means = table.summary[table.summary["metric"] == "return_stated"].set_index("condition")["mean"]
+    assert means["ours"] > means["uncertainty"] > means["random"]
 
 
 def test_report_writes_every_file_and_regenerates_byte_for_byte(url, tmp_path):
