@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from analysis.sweeps.driving import DrivingSweepConfig, run_driving_point
+from backend.compute import run_jobs
 
 #: search brackets per method: (low, high, log-scale search)
 BRACKETS: dict[str, tuple[float, float, bool]] = {
@@ -71,3 +72,16 @@ def calibrate_condition(
         return run_driving_point(config, method, parameter).point.mean_queries
 
     return bisect_parameter(queries_at, method, target, iterations)
+
+
+CalibrationJob = tuple[str, float, float, DrivingSweepConfig, int]
+"""(method, beta, target queries, simulation, iterations): one condition's calibration."""
+
+
+def _calibrate_job(job: CalibrationJob) -> CalibrationResult:
+    return calibrate_condition(*job)
+
+
+def calibrate_conditions(jobs: list[CalibrationJob], workers: int = 0) -> list[CalibrationResult]:
+    """Every condition's calibration, conditions in parallel worker processes (0: one per core), in job order."""
+    return run_jobs(_calibrate_job, jobs, workers, desc="calibration")

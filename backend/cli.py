@@ -244,9 +244,10 @@ def calibrate(
     seed: Annotated[int, typer.Option(help="Seed of the simulated participants and traffic.")] = 0,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     dry_run: Annotated[bool, typer.Option(help="Print the parameters without writing the file.")] = False,
+    workers: Annotated[int, typer.Option(help="Worker processes, one condition each (0 = one per core).")] = 0,
 ) -> None:
     """Find, by simulation, each condition's parameter so that it asks about Q questions per episode."""
-    from analysis.calibrate import calibrate_condition
+    from analysis.calibrate import calibrate_conditions
     from analysis.sweeps.driving import DrivingSweepConfig
     from backend.server.protocol.edit import set_condition_parameter
     from backend.server.protocol.loader import load_protocol
@@ -261,8 +262,10 @@ def calibrate(
         model_dir=model_dir or PRETRAINED_DIR,
     )
     text = loaded.text
-    for index, condition in enumerate(loaded.protocol.conditions):
-        result = calibrate_condition(condition.method, condition.beta, target_queries, simulation, iterations)
+    conditions = loaded.protocol.conditions
+    jobs = [(c.method, c.beta, target_queries, simulation, iterations) for c in conditions]
+    results = calibrate_conditions(jobs, workers)
+    for index, (condition, result) in enumerate(zip(conditions, results, strict=True)):
         (key,) = condition.parameters
         typer.echo(
             f"{condition.id}: {condition.method} {key} = {result.parameter:.6g} "
