@@ -261,13 +261,16 @@ def train(config: TrainConfig):
         model = DQN.load(config.checkpoint_dir / CHECKPOINT_MODEL, env=env, device="cpu")
         model.load_replay_buffer(config.checkpoint_dir / CHECKPOINT_BUFFER)
         regroup_replay_buffer(model.replay_buffer, config.n_envs)
-        segments = state.get("segments") or [{"from_steps": 0, "n_envs": state["n_envs"]}]
+        segments = state.get("segments") or [
+            {"from_steps": 0, "n_envs": state["n_envs"], "total_steps": state["total_steps"]}
+        ]
     else:
         env = make_vec_env(config, seed_offset=0)
         model = build_model(config, env)
         segments = []
-    if not segments or segments[-1]["n_envs"] != config.n_envs:
-        segments.append({"from_steps": int(model.num_timesteps), "n_envs": config.n_envs})
+    segment = {"from_steps": int(model.num_timesteps), "n_envs": config.n_envs, "total_steps": config.total_steps}
+    if not segments or any(segments[-1].get(key) != segment[key] for key in ("n_envs", "total_steps")):
+        segments.append(segment)  # where the envs or the run's total (and so the epsilon schedule) changed
     try:
         remaining = config.total_steps - model.num_timesteps
         if remaining > 0:

@@ -88,7 +88,10 @@ def test_resume_on_more_envs_keeps_every_transition(trained, tmp_path):
     assert model.replay_buffer.size() * 2 == 60  # SB3 counts rows of n_envs transitions
     state = read_state(copy)
     assert state["n_envs"] == 2
-    assert state["segments"] == [{"from_steps": 0, "n_envs": 1}, {"from_steps": 40, "n_envs": 2}]
+    assert state["segments"] == [
+        {"from_steps": 0, "n_envs": 1, "total_steps": 40},
+        {"from_steps": 40, "n_envs": 2, "total_steps": 60},
+    ]
 
 
 def _buffer(rows: int, n_envs: int, stored: int):
