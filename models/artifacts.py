@@ -8,9 +8,13 @@ swapped file never drives a study or a sweep.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
+import zipfile
 from importlib import metadata
 from pathlib import Path
+
+import numpy as np
 
 MANIFEST_FILE = "manifest.json"
 
@@ -22,6 +26,22 @@ class ArtifactError(RuntimeError):
 def sha256_of(path: Path) -> str:
     """Hex sha256 of a file."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``arrays`` as an ``.npz`` that ``np.load`` reads, the same bytes for the same arrays.
+
+    ``np.savez`` stamps each member with the current time, so exporting the same weights twice changed the
+    file's sha256; fixed member times, sorted names and stored (uncompressed) members make the artifact
+    reproducible byte for byte.
+    """
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED) as archive:
+        for name in sorted(arrays):
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.asarray(arrays[name]), allow_pickle=False)
+            member = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            member.external_attr = 0o644 << 16
+            archive.writestr(member, buffer.getvalue())
 
 
 def package_versions(names: tuple[str, ...]) -> dict[str, str]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from backend.envs.highway import PAPER_CONFIG
 from backend.envs.tasks import ENCODING_SIZE
-from models.artifacts import MANIFEST_FILE, ArtifactError, package_versions, sha256_of, verified_weights
+from models.artifacts import MANIFEST_FILE, ArtifactError, package_versions, sha256_of, verified_weights, write_npz
 from models.artifacts import read_manifest as read_artifact_manifest
 from models.mlp import DenseLayer, TaskConditionedMLP
 
@@ -39,7 +39,7 @@ def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict) -
     for k, layer in enumerate(network.layers):
         arrays[f"weight_{k}"] = layer.weight
         arrays[f"bias_{k}"] = layer.bias
-    np.savez(weights_path, **arrays)
+    write_npz(weights_path, arrays)
     manifest = {
         "name": "interject driving task-conditioned DQN",
         "weights": WEIGHTS_FILE,

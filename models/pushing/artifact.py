@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.envs.pushing import PushingConfig
-from models.artifacts import MANIFEST_FILE, package_versions, sha256_of, verified_weights
+from models.artifacts import MANIFEST_FILE, package_versions, sha256_of, verified_weights, write_npz
 from models.artifacts import read_manifest as read_artifact_manifest
 from models.mlp import DenseLayer
 from models.pushing.network import GoalConditionedActorCritic, InputLayout
@@ -41,7 +41,7 @@ def export_network(network: GoalConditionedActorCritic, out_dir: Path, training:
     """Write the weights and a fresh manifest (an older manifest's evaluation is dropped). Returns its path."""
     out_dir.mkdir(parents=True, exist_ok=True)
     weights_path = out_dir / WEIGHTS_FILE
-    np.savez(weights_path, **_arrays(network))
+    write_npz(weights_path, _arrays(network))
     manifest = {
         "name": "interject pushing goal-conditioned SAC actor-critic",
         "weights": WEIGHTS_FILE,
