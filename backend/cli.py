@@ -240,7 +240,9 @@ def calibrate(
     target_queries: Annotated[float, typer.Option(help="Queries per episode every method should ask.")],
     episodes: Annotated[int, typer.Option(help="Simulated episodes per tried parameter.")] = 10,
     iterations: Annotated[int, typer.Option(help="Bisection steps per condition.")] = 8,
-    hypotheses: Annotated[int, typer.Option(help="Tasks in the robot's library.")] = 100,
+    hypotheses: Annotated[
+        int, typer.Option(help="Tasks in the robot's library (0 = the protocol's hypotheses.count).")
+    ] = 0,
     seed: Annotated[int, typer.Option(help="Seed of the simulated participants and traffic.")] = 0,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     dry_run: Annotated[bool, typer.Option(help="Print the parameters without writing the file.")] = False,
@@ -254,9 +256,11 @@ def calibrate(
     from models.driving.artifact import PRETRAINED_DIR
 
     loaded = load_protocol(protocol)
-    simulation = DrivingSweepConfig(
+    library = loaded.protocol.hypotheses
+    simulation = DrivingSweepConfig(  # the protocol's own hypothesis library, as the server draws it
         episodes=episodes,
-        n_hypotheses=hypotheses,
+        n_hypotheses=hypotheses or library.count,
+        library_seed=library.seed,
         seed=seed,
         duration=int(loaded.protocol.episodes.duration_s),
         model_dir=model_dir or PRETRAINED_DIR,
