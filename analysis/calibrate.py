@@ -40,8 +40,14 @@ def bisect_parameter(
     method: str,
     target: float,
     iterations: int = 10,
+    tolerance: float = 0.0,
 ) -> CalibrationResult:
-    """Bisection on ``queries_at`` (mean queries per episode as a function of the parameter) for ``target``."""
+    """Bisection on ``queries_at`` (mean queries per episode as a function of the parameter) for ``target``.
+
+    Stops after ``iterations`` evaluations, or earlier at the first one within ``tolerance`` queries of the
+    target (curves can be steep: Uncertainty's count jumps where its variance crosses the threshold at many
+    states at once, and a fixed number of steps may stop on either side of the jump).
+    """
     low, high, log_scale = BRACKETS[method]
     increasing = method == "random"
     tried: list[tuple[float, float]] = []
@@ -53,6 +59,8 @@ def bisect_parameter(
         middle = midpoint(low, high)
         value = queries_at(middle)
         tried.append((middle, value))
+        if abs(value - target) <= tolerance:
+            break
         asks_too_much = value > target
         if asks_too_much == increasing:
             high = middle
@@ -63,7 +71,12 @@ def bisect_parameter(
 
 
 def calibrate_condition(
-    method: str, beta: float, target: float, simulation: DrivingSweepConfig, iterations: int = 10
+    method: str,
+    beta: float,
+    target: float,
+    simulation: DrivingSweepConfig,
+    iterations: int = 10,
+    tolerance: float = 0.0,
 ) -> CalibrationResult:
     """Calibrate one condition by simulated participants (Boltzmann experts with the condition's beta)."""
     config = DrivingSweepConfig(**{**simulation.__dict__, "beta": beta})
@@ -71,11 +84,11 @@ def calibrate_condition(
     def queries_at(parameter: float) -> float:
         return run_driving_point(config, method, parameter).point.mean_queries
 
-    return bisect_parameter(queries_at, method, target, iterations)
+    return bisect_parameter(queries_at, method, target, iterations, tolerance)
 
 
-CalibrationJob = tuple[str, float, float, DrivingSweepConfig, int]
-"""(method, beta, target queries, simulation, iterations): one condition's calibration."""
+CalibrationJob = tuple[str, float, float, DrivingSweepConfig, int, float]
+"""(method, beta, target queries, simulation, iterations, tolerance): one condition's calibration."""
 
 
 def _calibrate_job(job: CalibrationJob) -> CalibrationResult:

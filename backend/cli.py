@@ -239,7 +239,13 @@ def calibrate(
     protocol: Annotated[Path, typer.Option(help="Protocol YAML whose condition parameters are rewritten.")],
     target_queries: Annotated[float, typer.Option(help="Queries per episode every method should ask.")],
     episodes: Annotated[int, typer.Option(help="Simulated episodes per tried parameter.")] = 10,
-    iterations: Annotated[int, typer.Option(help="Bisection steps per condition.")] = 8,
+    iterations: Annotated[int, typer.Option(help="Most bisection steps per condition.")] = 14,
+    tolerance: Annotated[
+        float, typer.Option(help="Stop a condition's bisection within this fraction of the target.")
+    ] = 0.1,
+    condition: Annotated[
+        list[str] | None, typer.Option(help="Calibrate only this condition id (repeatable; default: all).")
+    ] = None,
     hypotheses: Annotated[
         int, typer.Option(help="Tasks in the robot's library (0 = the protocol's hypotheses.count).")
     ] = 0,
@@ -266,14 +272,18 @@ def calibrate(
         model_dir=model_dir or PRETRAINED_DIR,
     )
     text = loaded.text
-    conditions = loaded.protocol.conditions
-    jobs = [(c.method, c.beta, target_queries, simulation, iterations) for c in conditions]
+    every = loaded.protocol.conditions
+    unknown = sorted(set(condition or []) - {c.id for c in every})
+    if unknown:
+        raise typer.BadParameter(f"no condition {', '.join(unknown)} in {protocol}", param_hint="--condition")
+    chosen = [(index, c) for index, c in enumerate(every) if not condition or c.id in condition]
+    tolerance_queries = tolerance * target_queries
+    jobs = [(c.method, c.beta, target_queries, simulation, iterations, tolerance_queries) for _, c in chosen]
     results = calibrate_conditions(jobs, workers)
-    for index, (condition, result) in enumerate(zip(conditions, results, strict=True)):
-        (key,) = condition.parameters
+    for (index, cond), result in zip(chosen, results, strict=True):
+        (key,) = cond.parameters
         typer.echo(
-            f"{condition.id}: {condition.method} {key} = {result.parameter:.6g} "
-            f"-> {result.mean_queries:.2f} queries per episode"
+            f"{cond.id}: {cond.method} {key} = {result.parameter:.6g} -> {result.mean_queries:.2f} queries per episode"
         )
         text = set_condition_parameter(text, index, key, result.parameter)
     if not dry_run:

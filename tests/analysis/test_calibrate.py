@@ -31,6 +31,18 @@ def test_a_step_curve_returns_the_closest_point_tried():
     assert result.parameter == pytest.approx(0.01, rel=0.05)
 
 
+def test_bisection_stops_at_the_first_point_within_tolerance():
+    calls: list[float] = []
+
+    def curve(p: float) -> float:
+        calls.append(p)
+        return 40 * p
+
+    result = bisect_parameter(curve, "random", target=8.0, iterations=30, tolerance=2.5)
+    assert abs(result.mean_queries - 8.0) <= 2.5
+    assert len(result.tried) == len(calls) < 30
+
+
 def test_calibrate_command_rewrites_the_protocol(tmp_path):
     import subprocess
     import sys
@@ -69,3 +81,28 @@ def test_calibrate_command_rewrites_the_protocol(tmp_path):
     after = load_protocol(protocol).protocol
     assert [c.id for c in after.conditions] == [c.id for c in before.conditions]
     assert any(a.parameter != b.parameter for a, b in zip(after.conditions, before.conditions, strict=True))
+
+
+def test_calibrate_command_can_calibrate_one_condition_and_names_unknown_ones(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from backend.server.protocol.loader import load_protocol
+    from tests.devmodel import export_development_network
+
+    model_dir = export_development_network(tmp_path / "dev_model", seed=2)
+    source = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
+    protocol = tmp_path / "demo.yaml"
+    protocol.write_text(source.read_text().replace("duration_s: 20", "duration_s: 3"))
+    command = [sys.executable, "-m", "backend.cli", "calibrate", "--protocol", str(protocol), "--target-queries", "1"]
+    command += ["--episodes", "1", "--iterations", "2", "--hypotheses", "6", "--model-dir", str(model_dir)]
+    before = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}
+    subprocess.run([*command, "--condition", "random"], check=True, capture_output=True)
+    after = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}
+    assert after["ours"] == before["ours"] and after["uncertainty"] == before["uncertainty"]
+    assert after["random"] != before["random"]
+    refused = subprocess.run([*command, "--condition", "nope"], capture_output=True, text=True)
+    assert refused.returncode != 0
+    assert "no condition nope" in refused.stderr
+    assert {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions} == after
