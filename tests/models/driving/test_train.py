@@ -44,15 +44,16 @@ def test_checkpoints_record_progress(trained):
     assert not list(config.checkpoint_dir.glob("tmp_*"))
 
 
-def test_resume_continues_to_the_new_total(trained, tmp_path):
-    config, _ = trained
+def _resume_copy(trained, folder, n_envs: int):
+    """Resume a copy of the tiny run's checkpoint to 60 steps on ``n_envs`` envs: (model, checkpoint copy)."""
     import shutil
 
-    copy = tmp_path / "resumed"
+    config, _ = trained
+    copy = folder / "resumed"
     shutil.copytree(config.checkpoint_dir, copy)
     resumed = TrainConfig(
         total_steps=60,
-        n_envs=1,
+        n_envs=n_envs,
         seed=3,
         checkpoint_dir=copy,
         checkpoint_every=20,
@@ -60,29 +61,18 @@ def test_resume_continues_to_the_new_total(trained, tmp_path):
         progress=False,
         hyper=TINY,
     )
-    model = train(resumed)
+    return train(resumed), copy
+
+
+def test_resume_continues_to_the_new_total(trained, tmp_path):
+    model, copy = _resume_copy(trained, tmp_path, n_envs=1)
     assert model.num_timesteps == 60
     assert model.replay_buffer.size() == 60
     assert [entry["steps"] for entry in read_state(copy)["history"]] == [20, 40, 60]
 
 
 def test_resume_on_more_envs_keeps_every_transition(trained, tmp_path):
-    config, _ = trained
-    import shutil
-
-    copy = tmp_path / "wider"
-    shutil.copytree(config.checkpoint_dir, copy)
-    wider = TrainConfig(
-        total_steps=60,
-        n_envs=2,
-        seed=3,
-        checkpoint_dir=copy,
-        checkpoint_every=20,
-        resume=True,
-        progress=False,
-        hyper=TINY,
-    )
-    model = train(wider)
+    model, copy = _resume_copy(trained, tmp_path, n_envs=2)
     assert model.num_timesteps == 60
     assert model.replay_buffer.n_envs == 2
     assert model.replay_buffer.size() * 2 == 60  # SB3 counts rows of n_envs transitions
