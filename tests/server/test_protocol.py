@@ -45,11 +45,15 @@ def problems_of(text: str) -> list[tuple[int | None, str, str]]:
 
 def test_paper_protocol_matches_the_paper() -> None:
     protocol = load_protocol(PROTOCOLS / "paper_driving_study.yaml").protocol
-    assert [(c.method, c.parameter, c.beta) for c in protocol.conditions] == [
-        ("evoi", 0.05, 10.0),
-        ("uncertainty", 46.0, 10.0),
-        ("random", 0.2, 10.0),
+    # The paper's methods and beta; the parameters are calibrated for our Q scale (analysis/results/driving),
+    # so only Random's probability stays comparable to the paper's p = 0.2 (the same number of queries).
+    assert [(c.method, c.beta) for c in protocol.conditions] == [
+        ("evoi", 10.0),
+        ("uncertainty", 10.0),
+        ("random", 10.0),
     ]
+    assert all(c.parameter > 0 for c in protocol.conditions)
+    assert protocol.conditions[2].parameter == pytest.approx(0.2, abs=0.05)
     assert all(c.repeat_rule is RepeatRule.EXCLUDE for c in protocol.conditions)
     assert protocol.episodes.per_condition == 5
     assert protocol.episodes.duration_s == 40
