@@ -6,19 +6,15 @@ concurrent claims race real connections (threads with their own sessions), as tw
 
 from __future__ import annotations
 
-import textwrap
 import threading
 import time
 import warnings
-from collections.abc import Iterator
 from datetime import datetime, timedelta
-from pathlib import Path
 
 import pytest
 from fastapi import FastAPI
 from sqlalchemy import select
 
-from backend.server.app import create_app
 from backend.server.db.base import utcnow
 from backend.server.db.engine import Database
 from backend.server.db.models import EgoFrame, Episode, EpisodeLeaseEvent, EpisodeStatus, LeaseEventKind
@@ -26,48 +22,12 @@ from backend.server.episodes import store
 from backend.server.episodes.lease import LeaseLostError, database_now
 from backend.server.episodes.spec import FrameRow
 from backend.server.errors import ConflictError
-from backend.server.protocol import parse_protocol
 from backend.server.services.studies import ProtocolCache
 from tests.deploy.leases import Tenure, lease_history, overlaps
-from tests.server.conftest import make_settings
+from tests.server.episodes.conftest import MODEL
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
-    from fastapi.testclient import TestClient
-
-STUDY = textwrap.dedent(
-    """\
-    slug: lease
-    title: Lease study
-    conditions:
-      - {id: cond_alpha, method: random, p: 0.4}
-    episodes: {per_condition: 1, duration_s: 4, seeds: [6], countdown_s: 0}
-    entry: {prolific: false, links: false, anonymous: true}
-    consent: {text: Please agree.}
-    block_survey:
-      title: About this car
-      items: [{id: drove_well, kind: likert, text: It drove well.}]
-    """
-)
-MODEL = "0" * 64
-
-
-@pytest.fixture
-def app(tmp_path: Path, database_url: str) -> Iterator[FastAPI]:
-    app = create_app(make_settings(tmp_path, database_url), parse_protocol(STUDY, source="lease.yaml"))
-    yield app
-    app.state.interject.db.dispose()
-
-
-@pytest.fixture
-def episode_id(app: FastAPI) -> int:
-    """The row id of a new participant's (only) episode, its page reached."""
-    client = TestClient(app)
-    token = client.post("/api/v1/studies/lease/entries", json={}).json()["token"]
-    headers = {"Authorization": f"Bearer {token}"}
-    client.post("/api/v1/participant/consent", json={"agree": True}, headers=headers).raise_for_status()
-    with app.state.interject.db.session() as session:
-        return session.scalars(select(Episode.id)).one()
 
 
 def _claim(db: Database, episode_id: int, owner: str, lease_s: float = 30.0) -> int:

@@ -9,47 +9,23 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from fastapi import FastAPI
 from sqlalchemy import func, select
 
-from backend.server.app import create_app
-from backend.server.db.models import EgoFrame, Episode, StepFeatures
+from backend.server.db.models import EgoFrame, StepFeatures
 from backend.server.episodes import store
 from backend.server.episodes.lease import LeaseLostError
 from backend.server.episodes.sim import EpisodeSim
 from backend.server.episodes.spec import STEP_FRAMES, FeatureRow
-from backend.server.protocol import parse_protocol
 from backend.server.services.studies import ProtocolCache
 from tests.devmodel import development_network
-from tests.server.conftest import make_settings
+from tests.server.episodes.conftest import MODEL
 from tests.server.episodes.offline import drive_offline
-from tests.server.episodes.test_lease import MODEL, STUDY
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
-    from fastapi.testclient import TestClient
-
-
-@pytest.fixture
-def app(tmp_path: Path, database_url: str) -> Iterator[FastAPI]:
-    app = create_app(make_settings(tmp_path, database_url), parse_protocol(STUDY, source="lease.yaml"))
-    yield app
-    app.state.interject.db.dispose()
-
-
-@pytest.fixture
-def episode_id(app: FastAPI) -> int:
-    """The row id of a new participant's (only) episode, its page reached."""
-    client = TestClient(app)
-    token = client.post("/api/v1/studies/lease/entries", json={}).json()["token"]
-    headers = {"Authorization": f"Bearer {token}"}
-    client.post("/api/v1/participant/consent", json={"agree": True}, headers=headers).raise_for_status()
-    with app.state.interject.db.session() as session:
-        return session.scalars(select(Episode.id)).one()
 
 
 def test_one_step_features_row_per_step_as_the_env_reported_also_after_a_resume(app: FastAPI, episode_id: int):
