@@ -7,6 +7,8 @@ from typing import Annotated
 
 import typer
 
+from backend.envs.tasks import DEFAULT_PRIOR
+
 app = typer.Typer(help="Interject: EVOI-querying robots, their simulations and user studies.", no_args_is_help=True)
 sweep_app = typer.Typer(help="Simulation sweeps with simulated experts (Pareto frontiers).", no_args_is_help=True)
 demo_app = typer.Typer(help="Short demonstrations that need nothing but this package.", no_args_is_help=True)
@@ -143,6 +145,9 @@ def train_driving(
     seed: Annotated[int, typer.Option(help="Seed of initialisation, exploration and traffic.")] = 0,
     checkpoint_dir: Annotated[Path, typer.Option(help="Checkpoint folder.")] = Path("models/checkpoints/driving"),
     checkpoint_every: Annotated[int, typer.Option(help="Environment steps between checkpoints.")] = 10_000,
+    prior: Annotated[
+        str, typer.Option(help="Task prior omega is drawn from (backend.envs.tasks.PRIORS); a resume keeps it.")
+    ] = DEFAULT_PRIOR.name,
     resume: Annotated[bool, typer.Option(help="Continue from the checkpoint in --checkpoint-dir.")] = False,
     export_dir: Annotated[
         Path | None, typer.Option(help="Write the trained network and its manifest here at the end.")
@@ -157,6 +162,7 @@ def train_driving(
         seed=seed,
         checkpoint_dir=checkpoint_dir,
         checkpoint_every=checkpoint_every,
+        task_prior=prior,
         resume=resume,
     )
     train(config)

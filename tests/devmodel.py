@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from backend.envs.tasks import ENCODING_SIZE
+from backend.envs.tasks import DEFAULT_PRIOR, ENCODING_SIZE
 from models.driving.artifact import TASK_START, export_network
 from models.mlp import DenseLayer, TaskConditionedMLP
 
@@ -38,5 +38,5 @@ def development_network(seed: int = 0, hidden: int = 32) -> TaskConditionedMLP:
 def export_development_network(out_dir: Path, seed: int = 0, hidden: int = 32) -> Path:
     """Write the development network as an artifact folder (what INTERJECT_MODEL_DIR points at in tests)."""
     training = {"development": True, "seed": seed, "hidden": hidden, "note": "random weights, tests only"}
-    export_network(development_network(seed, hidden), out_dir, training)
+    export_network(development_network(seed, hidden), out_dir, training, DEFAULT_PRIOR)
     return out_dir

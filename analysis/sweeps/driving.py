@@ -21,9 +21,9 @@ from analysis.pareto import SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
-from backend.envs.tasks import DrivingTask, sample_task, sample_tasks
+from backend.envs.tasks import DrivingTask, TaskPrior, encode_tasks, sample_task, sample_tasks
 from backend.querying import BoltzmannHuman, RepeatRule, make_discrete_strategy
-from models.driving.artifact import PRETRAINED_DIR, load_network
+from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior
 from models.mlp import BoundLibrary, TaskConditionedMLP
 
 #: The paper's driving grids (appendix B); Uncertainty's depend on the Q scale and are re-calibrated.
@@ -73,9 +73,14 @@ def _network(model_dir: Path) -> TaskConditionedMLP:
     return load_network(model_dir)
 
 
+@cache
+def _prior(model_dir: Path) -> TaskPrior:
+    return load_task_prior(model_dir)
+
+
 def library_tasks(config: DrivingSweepConfig) -> list[DrivingTask]:
-    """The robot's hypotheses: ``n_hypotheses`` prior samples from ``library_seed``."""
-    return sample_tasks(np.random.default_rng(config.library_seed), config.n_hypotheses)
+    """The robot's hypotheses: ``n_hypotheses`` samples of the network's prior from ``library_seed``."""
+    return sample_tasks(np.random.default_rng(config.library_seed), config.n_hypotheses, _prior(config.model_dir))
 
 
 def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
@@ -93,10 +98,11 @@ def run_driving_episode(
 ) -> DrivingEpisode:
     """One episode: the expert knows the true task; the agent acts and asks until a crash or the time limit."""
     task_rng, expert_rng, strategy_rng = episode_streams(config.seed, episode)
-    true_task = sample_task(task_rng)
+    prior = _prior(config.model_dir)
+    true_task = sample_task(task_rng, prior)
     traffic_seed = int(task_rng.integers(2**31))
     expert = BoltzmannHuman(config.beta)
-    true_features = network.task_features(true_task.encode()[None])
+    true_features = network.task_features(true_task.encode(prior)[None])
     obs, _ = env.reset(seed=traffic_seed, options={"task": true_task})
     agent.reset()
     score, crashed, steps = 0.0, False, 0
@@ -128,11 +134,13 @@ class DrivingPoint:
 def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> DrivingPoint:
     """Every evaluation episode of one (method, parameter) point."""
     network = _network(config.model_dir)
-    tasks = np.stack([t.encode() for t in library_tasks(config)])
+    tasks = encode_tasks(library_tasks(config), _prior(config.model_dir))
     agent = OnlineAgent(
         BoundLibrary(network, tasks), make_discrete_strategy(method, param), config.beta, repeat_rule=config.repeat_rule
     )
-    env = InterjectHighwayEnv(config={"duration": config.duration}, fast=True, conditioned=True)
+    env = InterjectHighwayEnv(
+        config={"duration": config.duration, "task_prior": _prior(config.model_dir).name}, fast=True, conditioned=True
+    )
     results = [run_driving_episode(config, network, agent, env, k) for k in range(config.episodes)]
     env.close()
     scores = np.array([r.score for r in results])

@@ -44,7 +44,16 @@ from highway_env.road.road import Road, RoadNetwork
 from backend.envs.errors import EnvError, SnapshotError
 from backend.envs.fastroad import FastRoad
 from backend.envs.frames import ensure_offscreen_video, grab_frame
-from backend.envs.tasks import ENCODING_SIZE, LANES_COUNT, DrivingTask, default_task, sample_task
+from backend.envs.tasks import (
+    DEFAULT_PRIOR,
+    ENCODING_SIZE,
+    LANES_COUNT,
+    DrivingTask,
+    TaskPrior,
+    default_task,
+    sample_task,
+    task_prior,
+)
 
 ENV_ID = "interject/Highway-v0"
 CONDITIONED_ENV_ID = "interject/HighwayConditioned-v0"
@@ -73,6 +82,7 @@ PAPER_CONFIG: dict[str, Any] = {
     "collision_reward": COLLISION_WEIGHT,
     "normalize_reward": True,
     "offroad_terminal": False,
+    "task_prior": DEFAULT_PRIOR.name,  # ours: the prior tasks are drawn from and encoded with (tasks.PRIORS)
 }
 
 
@@ -159,6 +169,12 @@ class InterjectHighwayEnv(HighwayEnv):
         self._step_context: tuple[int, Any] | None = None
         super().__init__(config=config, render_mode=render_mode)
 
+    @property
+    def prior(self) -> TaskPrior:
+        """The task prior of the configuration (``config["task_prior"]``): tasks are drawn from it and encoded
+        with it."""
+        return task_prior(self.config["task_prior"])
+
     @classmethod
     def default_config(cls) -> dict:
         config = super().default_config()
@@ -170,7 +186,7 @@ class InterjectHighwayEnv(HighwayEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Reset; ``options["task"]`` (a DrivingTask or its encoding) fixes this episode's task."""
         options = dict(options or {})
-        self._pending_task = _as_task(options.pop("task")) if "task" in options else None
+        self._pending_task = self._as_task(options.pop("task")) if "task" in options else None
         self._reseeded = seed is not None or self._task_rng is None
         obs, info = super().reset(seed=seed, options=options or None)
         info["task"] = self.task
@@ -184,7 +200,7 @@ class InterjectHighwayEnv(HighwayEnv):
         elif self.fixed_task is not None:
             self.task = self.fixed_task
         else:
-            self.task = sample_task(self._task_rng)
+            self.task = sample_task(self._task_rng, self.prior)
         self.previous_command = _COMMAND_OTHER
         self.frames, self.substeps, self.traffic = [], [], []
         super()._reset()
@@ -229,6 +245,12 @@ class InterjectHighwayEnv(HighwayEnv):
         info["features"] = self.last_features
         return self._observation(obs), reward, terminated, truncated, info
 
+    def _as_task(self, value: DrivingTask | np.ndarray) -> DrivingTask:
+        """A task given as itself or as its encoding under this env's prior."""
+        if isinstance(value, DrivingTask):
+            return value
+        return self.prior.decode(np.asarray(value))
+
     def _observation(self, kinematics: np.ndarray) -> np.ndarray:
         return self.conditioned_observation(kinematics) if self.conditioned else kinematics
 
@@ -237,7 +259,7 @@ class InterjectHighwayEnv(HighwayEnv):
         neither): the acceleration-change reward depends on that command, so with it the problem is Markov."""
         command = np.zeros(3, dtype=np.float32)
         command[self.previous_command] = 1.0
-        return np.concatenate([np.asarray(kinematics, dtype=np.float32).ravel(), self.task.encode(), command])
+        return np.concatenate([np.asarray(kinematics, dtype=np.float32).ravel(), self.task.encode(self.prior), command])
 
     def _automatic_rendering(self) -> None:
         """Called by highway-env after every sub-step but the last: capture that sub-step."""
@@ -428,12 +450,6 @@ def traffic_state(road: Road) -> np.ndarray:
         [(v.position[0], v.position[1], v.heading, v.speed, float(v.crashed)) for v in road.vehicles],
         dtype=np.float64,
     )
-
-
-def _as_task(value: DrivingTask | np.ndarray) -> DrivingTask:
-    if isinstance(value, DrivingTask):
-        return value
-    return DrivingTask.decode(np.asarray(value))
 
 
 def replay(

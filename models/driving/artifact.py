@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.envs.highway import PAPER_CONFIG
-from backend.envs.tasks import ENCODING_SIZE
+from backend.envs.tasks import ENCODING_SIZE, TaskPrior, task_prior
 from models.artifacts import MANIFEST_FILE, ArtifactError, package_versions, sha256_of, verified_weights, write_npz
 from models.artifacts import read_manifest as read_artifact_manifest
 from models.mlp import DenseLayer, TaskConditionedMLP
@@ -30,9 +30,10 @@ TASK_START = KINEMATICS_SIZE
 PACKAGES = ("numpy", "torch", "stable-baselines3", "gymnasium", "highway-env", "interject")
 
 
-def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict) -> Path:
+def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict, prior: TaskPrior) -> Path:
     """Write the weights and a fresh manifest (evaluation figures of an older manifest are dropped, since
-    they described other weights). Returns the manifest path."""
+    they described other weights); ``prior`` is the task prior the network was trained on. Returns the
+    manifest path."""
     out_dir.mkdir(parents=True, exist_ok=True)
     weights_path = out_dir / WEIGHTS_FILE
     arrays = {}
@@ -51,7 +52,7 @@ def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict) -
             "task_encoding": [TASK_START, TASK_START + network.task_dim],
             "previous_command": [TASK_START + network.task_dim, network.input_dim],
         },
-        "env_config": PAPER_CONFIG,
+        "env_config": {**PAPER_CONFIG, "task_prior": prior.name},
         "packages": package_versions(PACKAGES),
         "training": training,
         "evaluation": None,
@@ -77,6 +78,12 @@ def load_network(directory: Path = PRETRAINED_DIR) -> TaskConditionedMLP:
     if stop - start != ENCODING_SIZE:
         raise ArtifactError(f"the artifact's task encoding has {stop - start} entries, this code uses {ENCODING_SIZE}")
     return TaskConditionedMLP(layers, start, stop - start)
+
+
+def load_task_prior(directory: Path = PRETRAINED_DIR) -> TaskPrior:
+    """The task prior an artifact's network was trained on: hypotheses for it must be drawn from (and encoded
+    with) this prior."""
+    return task_prior(read_manifest(directory)["env_config"]["task_prior"])
 
 
 def network_from_checkpoint(model_zip: Path) -> TaskConditionedMLP:

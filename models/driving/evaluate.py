@@ -23,7 +23,7 @@ import numpy as np
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv, RewardFeatures, task_reward
 from backend.envs.tasks import DrivingTask, sample_tasks
-from models.driving.artifact import MANIFEST_FILE, PRETRAINED_DIR, load_network
+from models.driving.artifact import MANIFEST_FILE, PRETRAINED_DIR, load_network, load_task_prior
 
 
 @dataclass(frozen=True)
@@ -58,8 +58,8 @@ class Trajectory:
 def drive_greedy(
     config: EvaluationConfig, task: DrivingTask, traffic_seed: int, env: InterjectHighwayEnv, network
 ) -> Trajectory:
-    """The greedy policy of ``task`` for one episode."""
-    features_row = network.task_features(task.encode()[None])
+    """The greedy policy of ``task`` for one episode (``env`` has the network's task prior)."""
+    features_row = network.task_features(task.encode(env.prior)[None])
     obs, _ = env.reset(seed=traffic_seed, options={"task": task})
     features, lanes, speeds = [], [], []
     while True:
@@ -75,8 +75,10 @@ def drive_greedy(
 def _evaluate_task(job: tuple[EvaluationConfig, DrivingTask, list[DrivingTask]]) -> dict:
     """Drive one task's policy on the shared seeds; score its trajectories under every task."""
     config, task, all_tasks = job
-    network = load_network(config.model_dir)
-    env = InterjectHighwayEnv(config={"duration": config.duration}, fast=True, conditioned=True)
+    network, prior = load_network(config.model_dir), load_task_prior(config.model_dir)
+    env = InterjectHighwayEnv(
+        config={"duration": config.duration, "task_prior": prior.name}, fast=True, conditioned=True
+    )
     trajectories = [
         drive_greedy(config, task, config.traffic_seed + k, env, network) for k in range(config.episodes_per_task)
     ]
@@ -133,7 +135,7 @@ def summarise(config: EvaluationConfig, rows: list[dict]) -> tuple[EvaluationSum
 
 def evaluate(config: EvaluationConfig, workers: int = 0) -> tuple[EvaluationSummary, np.ndarray, list[dict]]:
     """Run the evaluation in worker processes (``workers=0``: one per core)."""
-    tasks = sample_tasks(np.random.default_rng(config.task_seed), config.n_tasks)
+    tasks = sample_tasks(np.random.default_rng(config.task_seed), config.n_tasks, load_task_prior(config.model_dir))
     jobs = [(config, task, tasks) for task in tasks]
     rows = run_jobs(_evaluate_task, jobs, workers, desc="evaluate driving")
     summary, matrix = summarise(config, rows)

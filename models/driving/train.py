@@ -2,7 +2,8 @@
 
 One network for every task instead of the paper's one DQN per task (587 of them): the input is the env's
 task-conditioned observation (Kinematics 5 x 5, the task encoding, the last longitudinal command) and omega
-is drawn from the task prior at every reset, so a library of N hypotheses is one batched forward pass
+is drawn from the task prior (``TrainConfig.task_prior``, one of :data:`backend.envs.tasks.PRIORS`) at every
+reset, so a library of N hypotheses is one batched forward pass
 (:mod:`models.mlp`). Hyperparameters are the paper's (batch 32, replay 15,000, Adam 5e-4, gamma 0.8, MLP
 256 x 256) and, where the paper is silent, highway-env's published DQN recipe that they come from
 (learning starts at 200 steps, one gradient step per environment step, target network synced every 50
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.tasks import DEFAULT_PRIOR, task_prior
 
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_BUFFER = "replay_buffer.pkl"
@@ -72,6 +74,8 @@ class TrainConfig:
     """Where checkpoints go (and are read from with ``resume``)."""
     checkpoint_every: int = 10_000
     """Environment steps between checkpoints."""
+    task_prior: str = DEFAULT_PRIOR.name
+    """Name of the task prior omega is drawn from (and encoded with); a resume keeps the checkpoint's."""
     resume: bool = False
     """Continue from the checkpoint in ``checkpoint_dir``."""
     progress: bool = True
@@ -80,13 +84,13 @@ class TrainConfig:
     """The DQN settings."""
 
 
-def make_training_env(rank: int, seed: int):
-    """A factory for env ``rank``: fast road, task-conditioned observation, omega from the prior per reset."""
+def make_training_env(rank: int, seed: int, prior: str = DEFAULT_PRIOR.name):
+    """A factory for env ``rank``: fast road, task-conditioned observation, omega from ``prior`` per reset."""
 
     def build() -> InterjectHighwayEnv:
         from gymnasium.wrappers import RecordEpisodeStatistics
 
-        env = RecordEpisodeStatistics(InterjectHighwayEnv(fast=True, conditioned=True))
+        env = RecordEpisodeStatistics(InterjectHighwayEnv(config={"task_prior": prior}, fast=True, conditioned=True))
         env.reset(seed=seed + 1000 * rank)
         env.action_space.seed(seed + 1000 * rank)
         return env
@@ -99,7 +103,7 @@ def make_vec_env(config: TrainConfig, seed_offset: int):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     seed = config.seed + seed_offset
-    factories = [make_training_env(rank, seed) for rank in range(config.n_envs)]
+    factories = [make_training_env(rank, seed, config.task_prior) for rank in range(config.n_envs)]
     if config.n_envs == 1:
         return DummyVecEnv(factories)
     return SubprocVecEnv(factories, start_method="spawn")
@@ -136,8 +140,10 @@ def regroup_replay_buffer(buffer, n_envs: int) -> None:
 
 
 def read_state(checkpoint_dir: Path) -> dict:
-    """The JSON state of the checkpoint in ``checkpoint_dir``."""
-    return json.loads((checkpoint_dir / CHECKPOINT_STATE).read_text())
+    """The JSON state of the checkpoint in ``checkpoint_dir`` (a state from before priors were named is ``v1``'s)."""
+    state = json.loads((checkpoint_dir / CHECKPOINT_STATE).read_text())
+    state.setdefault("task_prior", "v1")
+    return state
 
 
 @dataclass
@@ -168,6 +174,7 @@ def save_checkpoint(model, config: TrainConfig, clock: RunClock, history: list[d
         "total_steps": config.total_steps,
         "seed": config.seed,
         "n_envs": config.n_envs,
+        "task_prior": config.task_prior,
         "hyperparameters": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config.hyper).items()},
         "wall_seconds": round(clock.total(), 1),
         "history": history,
@@ -251,10 +258,16 @@ def train(config: TrainConfig):
     from stable_baselines3 import DQN
 
     torch.set_num_threads(1)
+    task_prior(config.task_prior)  # an unknown name fails before any env starts
     clock = RunClock()
     history: list[dict] = []
     if config.resume:
         state = read_state(config.checkpoint_dir)
+        if state["task_prior"] != config.task_prior:
+            raise ValueError(
+                f"the checkpoint in {config.checkpoint_dir} was trained on task prior {state['task_prior']!r}, "
+                f"not {config.task_prior!r}"
+            )
         history = state["history"]
         clock.before = state["wall_seconds"]
         env = make_vec_env(config, seed_offset=state["steps"])
@@ -298,4 +311,5 @@ def export_checkpoint(checkpoint_dir: Path, out_dir: Path) -> Path:
     }
     training["segments"] = state.get("segments") or [{"from_steps": 0, "n_envs": state["n_envs"]}]
     training["last_episodes"] = state["history"][-1] if state["history"] else None
-    return export_network(network_from_checkpoint(checkpoint_dir / CHECKPOINT_MODEL), out_dir, training)
+    network = network_from_checkpoint(checkpoint_dir / CHECKPOINT_MODEL)
+    return export_network(network, out_dir, training, task_prior(state["task_prior"]))

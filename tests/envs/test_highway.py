@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from highway_env.vehicle.behavior import IDMVehicle
 
-from backend.envs.errors import EnvError
+from backend.envs.errors import EnvError, TaskError
 from backend.envs.highway import (
     CONDITIONED_ENV_ID,
     ENV_ID,
@@ -22,7 +22,7 @@ from backend.envs.highway import (
     register_envs,
     traffic_state,
 )
-from backend.envs.tasks import ENCODING_SIZE, default_task, sample_task
+from backend.envs.tasks import ENCODING_SIZE, PRIORS, default_task, sample_task
 
 LANE_WIDTH = 4.0
 
@@ -165,6 +165,21 @@ def test_tasks_from_the_prior_follow_the_seed_and_leave_the_traffic_alone() -> N
     assert environment.task == first_task
     environment.reset(seed=11, options={"task": default_task()})
     assert np.array_equal(traffic_state(environment.road), first_traffic)
+
+
+def test_the_configured_prior_draws_and_encodes_the_tasks() -> None:
+    wide = InterjectHighwayEnv(config={"task_prior": "v2"}, conditioned=True)
+    assert wide.prior is PRIORS["v2"] and InterjectHighwayEnv().prior is PRIORS["v1"]
+    weights = []
+    for seed in range(40):
+        obs, _ = wide.reset(seed=seed)
+        weights.append(wide.task.lane_weight)
+        np.testing.assert_array_equal(obs[25 : 25 + ENCODING_SIZE], wide.task.encode(PRIORS["v2"]))
+    assert max(weights) > 0.3  # beyond v1's range: drawn from v2
+    wide.reset(seed=0, options={"task": wide.task.encode(PRIORS["v2"])})  # an encoding decodes under v2
+    assert wide.task.lane_weight == pytest.approx(weights[-1], abs=1e-6)
+    with pytest.raises(TaskError, match="unknown task prior"):
+        InterjectHighwayEnv(config={"task_prior": "v9"}).reset(seed=0)
 
 
 def test_conditioned_observation_appends_task_and_last_command(rng: np.random.Generator) -> None:

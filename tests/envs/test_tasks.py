@@ -12,20 +12,27 @@ from backend.envs.errors import TaskError
 from backend.envs.tasks import (
     ENCODING_SIZE,
     LANES_COUNT,
-    PRIOR_RANGES,
+    PRIORS,
+    V1_RANGES,
+    V2_RANGES,
     DrivingTask,
     StatedPreferences,
+    TaskPrior,
     default_task,
     encode_tasks,
     make_task,
+    priority_weights,
     sample_task,
     sample_tasks,
     task_from_preferences,
+    task_prior,
 )
 
+PRIOR_RANGES = V1_RANGES  # the default prior's (DEFAULT_PRIOR is v1 while the shipped model is)
 
-def test_field_bounds_repeat_the_prior_ranges() -> None:
-    for name, (low, high) in PRIOR_RANGES.items():
+
+def test_field_bounds_repeat_the_widest_prior_ranges() -> None:
+    for name, (low, high) in V2_RANGES.items():
         metadata = {type(m).__name__: m for m in DrivingTask.model_fields[name].metadata}
         assert metadata["Ge"].ge == low
         assert metadata["Le"].le == high
@@ -126,3 +133,67 @@ def test_stated_priority_decides_which_term_dominates() -> None:
 def test_stated_preferences_outside_the_survey_are_rejected(answers: dict) -> None:
     with pytest.raises(ValidationError):
         StatedPreferences(**answers)
+
+
+def test_prior_v2_widens_only_the_preference_weights_and_contains_v1() -> None:
+    changed = {name for name in V1_RANGES if V1_RANGES[name] != V2_RANGES[name]}
+    assert changed == {"lane_weight", "speed_weight"}
+    for name, (low, high) in V1_RANGES.items():
+        assert V2_RANGES[name][0] <= low < high <= V2_RANGES[name][1]
+    v1_tasks = sample_tasks(np.random.default_rng(3), 50, PRIORS["v1"])
+    assert all(PRIORS["v2"].contains(task) for task in v1_tasks)
+
+
+@pytest.mark.parametrize("name", list(PRIORS))
+def test_each_prior_samples_within_and_round_trips_its_encoding(name: str) -> None:
+    prior = task_prior(name)
+    tasks = sample_tasks(np.random.default_rng(11), 300, prior)
+    for field_name, (low, high) in prior.ranges.items():
+        values = np.array([getattr(task, field_name) for task in tasks])
+        assert values.min() >= low and values.max() <= high
+        assert abs(values.mean() - prior.midpoint(field_name)) < 0.07 * (high - low)
+    encoded = encode_tasks(tasks, prior)
+    assert encoded.min() >= 0.0 and encoded.max() <= 1.0
+    decoded = prior.decode(encoded[0])
+    for field_name, (low, high) in prior.ranges.items():
+        assert getattr(decoded, field_name) == pytest.approx(getattr(tasks[0], field_name), abs=1e-6 * (high - low))
+
+
+def test_the_same_task_encodes_differently_under_each_prior() -> None:
+    task = default_task()  # lane weight 0.1, speed weight 0.4
+    v1, v2 = task.encode(PRIORS["v1"]), task.encode(PRIORS["v2"])
+    assert v1[4] == pytest.approx(0.1 / 0.3) and v2[4] == pytest.approx(0.1)
+    assert v1[7] == pytest.approx(0.3 / 0.4) and v2[7] == pytest.approx(0.3 / 0.9)
+    np.testing.assert_array_equal(np.delete(v1, [4, 7]), np.delete(v2, [4, 7]))
+    assert task.encode() == pytest.approx(v1)  # the default prior is v1
+
+
+def test_a_task_outside_the_prior_it_is_encoded_with_is_refused() -> None:
+    strong = make_task(**{**default_task().model_dump(), "lane_weight": 0.9})
+    assert PRIORS["v2"].contains(strong) and not PRIORS["v1"].contains(strong)
+    with pytest.raises(TaskError, match="outside task prior 'v1'"):
+        strong.encode(PRIORS["v1"])
+    with pytest.raises(TaskError):
+        make_task(**{**default_task().model_dump(), "lane_weight": 1.1})  # outside every prior
+
+
+def test_unknown_and_malformed_priors_are_refused() -> None:
+    with pytest.raises(TaskError, match="unknown task prior"):
+        task_prior("v9")
+    with pytest.raises(ValidationError):
+        TaskPrior(name="bad", ranges={**V1_RANGES, "lane_weight": (0.0, 2.0)})
+    with pytest.raises(ValidationError):
+        TaskPrior(name="bad", ranges={"lane_weight": (0.0, 0.3)})
+    with pytest.raises(ValidationError):
+        TaskPrior(name="bad", ranges={**V1_RANGES, "speed_weight": (0.5, 0.5)})
+
+
+def test_priority_weights_follow_each_prior_by_the_same_rule() -> None:
+    assert priority_weights("lane", PRIORS["v1"]) == pytest.approx((0.3, 0.2))
+    assert priority_weights("speed", PRIORS["v1"]) == pytest.approx((0.075, 0.5))
+    assert priority_weights("lane", PRIORS["v2"]) == pytest.approx((1.0, 0.325))
+    assert priority_weights("speed", PRIORS["v2"]) == pytest.approx((0.25, 1.0))
+    stated = StatedPreferences(preferred_lane=2, preferred_speed=24.0, priority="lane")
+    task = task_from_preferences(stated, PRIORS["v2"])
+    assert (task.lane_weight, task.speed_weight) == pytest.approx((1.0, 0.325))
+    assert PRIORS["v2"].contains(task)

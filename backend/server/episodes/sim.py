@@ -16,7 +16,7 @@ import numpy as np
 from backend.agent import OnlineAgent
 from backend.envs.frames import FrameEncoder
 from backend.envs.highway import InterjectHighwayEnv, RewardFeatures
-from backend.envs.tasks import default_task, encode_tasks, sample_tasks
+from backend.envs.tasks import DEFAULT_PRIOR, TaskPrior, default_task, encode_tasks, sample_tasks
 from backend.querying import Decision, RepeatRule, make_discrete_strategy
 from backend.server.episodes.spec import (
     STEP_FRAMES,
@@ -54,16 +54,18 @@ def feature_row(step_index: int, features: RewardFeatures) -> FeatureRow:
     )
 
 
-def hypothesis_library(network: TaskConditionedMLP, seed: int, count: int) -> BoundLibrary:
-    """The robot's library: ``count`` tasks drawn from the task prior with ``seed``, bound to the network."""
-    tasks = sample_tasks(np.random.default_rng(seed), count)
-    return BoundLibrary(network, encode_tasks(tasks))
+def hypothesis_library(network: TaskConditionedMLP, prior: TaskPrior, seed: int, count: int) -> BoundLibrary:
+    """The robot's library: ``count`` tasks drawn from ``prior`` (the network's) with ``seed``, bound to the
+    network."""
+    tasks = sample_tasks(np.random.default_rng(seed), count, prior)
+    return BoundLibrary(network, encode_tasks(tasks, prior))
 
 
 class EpisodeSim:
     """The env and agent of one episode, stepped by the runner one decision at a time."""
 
-    def __init__(self, spec: EpisodeSpec, network: TaskConditionedMLP) -> None:
+    def __init__(self, spec: EpisodeSpec, network: TaskConditionedMLP, prior: TaskPrior = DEFAULT_PRIOR) -> None:
+        """``prior`` is the task prior ``network`` was trained on (its manifest's)."""
         self.spec = spec
         self.env = InterjectHighwayEnv(
             config={"duration": spec.duration_s},
@@ -72,7 +74,7 @@ class EpisodeSim:
             task=default_task(),
             conditioned=True,
         )
-        library = hypothesis_library(network, spec.hypotheses_seed, spec.hypotheses_count)
+        library = hypothesis_library(network, prior, spec.hypotheses_seed, spec.hypotheses_count)
         prior = np.asarray(spec.initial_belief, dtype=float) if spec.initial_belief is not None else None
         self.agent = OnlineAgent(
             library,

@@ -31,9 +31,9 @@ class WorkerError(RuntimeError):
 def _serve(conn: Connection, model_dir: str) -> None:
     """The worker process: load the network once, then run requests until the pipe closes."""
     from backend.server.episodes.sim import EpisodeSim
-    from models.driving.artifact import load_network
+    from models.driving.artifact import load_network, load_task_prior
 
-    network = load_network(Path(model_dir))
+    network, prior = load_network(Path(model_dir)), load_task_prior(Path(model_dir))
     sims: dict[int, EpisodeSim] = {}
     while True:
         try:
@@ -45,7 +45,7 @@ def _serve(conn: Connection, model_dir: str) -> None:
         try:
             if op == "open":
                 spec, history = args
-                sims[key] = EpisodeSim(spec, network)
+                sims[key] = EpisodeSim(spec, network, prior)
                 value: Any = sims[key].replay(history)
             elif op == "close":
                 value = sims.pop(key, None) is not None

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from backend.envs.highway import InterjectHighwayEnv
-from backend.envs.tasks import ENCODING_SIZE, sample_tasks
+from backend.envs.tasks import DEFAULT_PRIOR, ENCODING_SIZE, sample_tasks
 from models.artifacts import sha256_of
-from models.driving.artifact import PRETRAINED_DIR, load_network, read_manifest
+from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior, read_manifest
 from models.mlp import BoundLibrary
 
 
@@ -16,6 +16,12 @@ def test_shipped_weights_match_their_manifest():
     assert sha256_of(PRETRAINED_DIR / manifest["weights"]) == manifest["sha256"]
     assert manifest["training"]["steps"] > 0
     assert manifest["observation"]["task_encoding"][1] - manifest["observation"]["task_encoding"][0] == ENCODING_SIZE
+
+
+def test_the_default_prior_is_the_shipped_networks():
+    """Code without a network at hand (bots, the analysis of stated preferences) uses DEFAULT_PRIOR: it must be
+    the prior the shipped network was trained on."""
+    assert load_task_prior() is DEFAULT_PRIOR
 
 
 def test_shipped_network_gives_q_for_every_hypothesis_of_a_real_observation(rng):

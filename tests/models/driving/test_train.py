@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from backend.envs.highway import InterjectHighwayEnv
-from backend.envs.tasks import sample_tasks
+from backend.envs.tasks import PRIORS, sample_tasks
 from models.artifacts import ArtifactError
-from models.driving.artifact import load_network, read_manifest
+from models.driving.artifact import load_network, load_task_prior, read_manifest
 from models.driving.train import (
     DQNHyperparameters,
     TrainConfig,
@@ -139,6 +140,22 @@ def test_export_loads_through_the_library_loader(trained, tmp_path, rng):
     with torch.no_grad():
         expected = model.q_net(torch.from_numpy(inputs)).numpy()
     np.testing.assert_allclose(library.q_values(obs), expected, rtol=1e-5, atol=1e-5)
+
+
+def test_the_prior_is_recorded_kept_on_resume_and_named_in_the_manifest(trained, tmp_path):
+    config, _ = trained
+    assert read_state(config.checkpoint_dir)["task_prior"] == "v1"
+    assert (
+        read_manifest(export_checkpoint(config.checkpoint_dir, tmp_path / "v1").parent)["env_config"]["task_prior"]
+        == "v1"
+    )
+    wide = dataclasses.replace(config, checkpoint_dir=tmp_path / "wide", total_steps=20, task_prior="v2")
+    train(wide)
+    assert read_state(wide.checkpoint_dir)["task_prior"] == "v2"
+    export_checkpoint(wide.checkpoint_dir, tmp_path / "v2")
+    assert load_task_prior(tmp_path / "v2") is PRIORS["v2"]
+    with pytest.raises(ValueError, match="trained on task prior 'v2', not 'v1'"):
+        train(dataclasses.replace(wide, total_steps=40, task_prior="v1", resume=True))
 
 
 def test_tampered_weights_are_refused(trained, tmp_path):
