@@ -1,23 +1,26 @@
-"""Cost of one policy step of the driving world: the exact fast road against stock highway-env.
+"""Cost of one policy step of the driving world: the exact fast road and lane markings against stock highway-env.
 
 Both sides run the same episodes (same seeds, same actions, stepped alternately) at the paper's configuration,
 in this process, and are timed in process CPU seconds (the machine may be shared; CPU time is what decides how
 many participants a server holds). Cases: the bare step, the step with all 15 sub-step frames rendered off
 screen, the same plus PNG encoding, and a query (both options previewed for one policy step, rendered, then
-the step). Two more rows record the codec choice of :mod:`backend.envs.frames` (PNG against JPEG at quality
-80, per frame).
+the step); the stock side draws with highway-env's own lane markings (:func:`stock_lane_graphics`). One row
+times a frame alone (fast lane markings against stock, same scene). Two more rows record the codec choice of
+:mod:`backend.envs.frames` (PNG against JPEG at quality 80, per frame).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 
 import numpy as np
 
 from backend.bench.report import BenchCase, BenchResult
 from backend.envs.frames import FrameEncoder
 from backend.envs.highway import IDLE, LANE_LEFT, SLOWER, InterjectHighwayEnv
+from backend.envs.lanegraphics import stock_lane_graphics
 
 SEEDS = (0, 1, 2)
 STEPS_PER_SEED = 8
@@ -45,9 +48,10 @@ def _paired_costs(
             env.reset(seed=seed)
         for action in _actions(seed, STEPS_PER_SEED):
             for fast, env in envs.items():
-                start = time.process_time()
-                work(env, action)
-                totals[fast] += time.process_time() - start
+                with nullcontext() if fast else stock_lane_graphics():
+                    start = time.process_time()
+                    work(env, action)
+                    totals[fast] += time.process_time() - start
             count += 1
             if envs[False].vehicle.crashed:  # the two sides are identical, so they end together
                 for env in envs.values():
@@ -72,6 +76,30 @@ def _preview_pair(env: InterjectHighwayEnv, action: int) -> None:
     env.preview(LANE_LEFT)
     env.preview(SLOWER)
     env.step(action)
+
+
+def _frame_case() -> BenchCase:
+    """One frame of the same scene drawn with the fast lane markings and with highway-env's, alternately."""
+    env = InterjectHighwayEnv(render_mode="rgb_array")
+    totals = {True: 0.0, False: 0.0}
+    count = 0
+    for seed in SEEDS:
+        env.reset(seed=seed)
+        for action in _actions(seed, 3):
+            env.step(action)
+            for _ in range(10):
+                for fast in (True, False):
+                    with nullcontext() if fast else stock_lane_graphics():
+                        start = time.process_time()
+                        env.capture_frame()
+                        totals[fast] += time.process_time() - start
+                count += 1
+    return BenchCase(
+        "frame drawn: fast vs stock lane markings",
+        totals[True] / count * 1e3,
+        totals[False] / count * 1e3,
+        "ms per frame",
+    )
 
 
 def _codec_cases() -> list[BenchCase]:
@@ -110,5 +138,7 @@ def run() -> BenchResult:
     for name, kwargs, work in specs:
         ours, baseline = _paired_costs(lambda fast, kwargs=kwargs: InterjectHighwayEnv(fast=fast, **kwargs), work)
         cases.append(BenchCase(name, ours * 1e3, baseline * 1e3, "ms CPU per policy step"))
+    cases.append(_frame_case())
     cases += _codec_cases()
-    return BenchResult("road", "stock highway-env 1.12 Road (same env, fast=False), same episodes", cases)
+    baseline = "stock highway-env 1.12 Road and lane markings (same env, fast=False), same episodes"
+    return BenchResult("road", baseline, cases)

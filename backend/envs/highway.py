@@ -41,6 +41,7 @@ from highway_env.envs.common.graphics import EnvViewer
 from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.road import Road, RoadNetwork
 
+from backend.envs import lanegraphics
 from backend.envs.errors import EnvError, SnapshotError
 from backend.envs.fastroad import FastRoad
 from backend.envs.frames import ensure_offscreen_video, grab_frame
@@ -54,6 +55,8 @@ from backend.envs.tasks import (
     sample_task,
     task_prior,
 )
+
+lanegraphics.install()  # exact: the same pixels as stock highway-env, drawn faster
 
 ENV_ID = "interject/Highway-v0"
 CONDITIONED_ENV_ID = "interject/HighwayConditioned-v0"
