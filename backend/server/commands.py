@@ -1,4 +1,4 @@
-"""What the ``interject protocol`` and ``interject serve`` commands do (backend/cli.py only parses options)."""
+"""What the ``interject protocol`` and ``interject serve`` commands do (backend/cli/study.py only parses options)."""
 
 from __future__ import annotations
 

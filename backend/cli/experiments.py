@@ -1,4 +1,4 @@
-"""The ``interject`` command line: one entry point for demos, sweeps and benchmarks."""
+"""``interject`` commands for the simulations: demos, sweeps, training, evaluation, calibration, benchmarks."""
 
 from __future__ import annotations
 
@@ -9,21 +9,12 @@ import typer
 
 from backend.envs.tasks import DEFAULT_PRIOR
 
-app = typer.Typer(help="Interject: EVOI-querying robots, their simulations and user studies.", no_args_is_help=True)
 sweep_app = typer.Typer(help="Simulation sweeps with simulated experts (Pareto frontiers).", no_args_is_help=True)
 demo_app = typer.Typer(help="Short demonstrations that need nothing but this package.", no_args_is_help=True)
-app.add_typer(sweep_app, name="sweep")
-app.add_typer(demo_app, name="demo")
 evaluate_app = typer.Typer(help="Evaluate trained Q-libraries on held-out tasks.", no_args_is_help=True)
-app.add_typer(evaluate_app, name="evaluate")
 train_app = typer.Typer(
     help="Train Q-libraries (stable-baselines3), with checkpoints and resume.", no_args_is_help=True
 )
-app.add_typer(train_app, name="train")
-protocol_app = typer.Typer(help="Study protocols: check a file, print the JSON Schema.", no_args_is_help=True)
-app.add_typer(protocol_app, name="protocol")
-db_app = typer.Typer(help="The study database: migrations (Alembic).", no_args_is_help=True)
-app.add_typer(db_app, name="db")
 
 
 @sweep_app.command("gridworld")
@@ -240,7 +231,6 @@ def evaluate_driving(
     typer.echo(summary)
 
 
-@app.command("calibrate")
 def calibrate(
     protocol: Annotated[Path, typer.Option(help="Protocol YAML whose condition parameters are rewritten.")],
     target_queries: Annotated[float, typer.Option(help="Queries per episode every method should ask.")],
@@ -297,63 +287,6 @@ def calibrate(
         typer.echo(f"wrote {protocol}")
 
 
-@app.command("report")
-def report(
-    db: Annotated[str, typer.Option(help="Study database URL, or an export zip or folder.")],
-    out: Annotated[Path, typer.Option(help="Folder for Table I, the tests, the plots and report.html.")],
-    study: Annotated[str | None, typer.Option(help="Study slug (needed when the source holds several).")] = None,
-    real_only: Annotated[bool, typer.Option(help="Leave out simulated participants (interject bots).")] = False,
-) -> None:
-    """Table I (Markdown, LaTeX, CSV), the Wilcoxon tests, plots and an HTML report from a study's data."""
-    from analysis.report import write_report
-
-    result = write_report(db, out, study, real_only=real_only)
-    typer.echo((out / "table1.md").read_text())
-    typer.echo(f"wrote {len(result.files)} files to {out}")
-
-
-@app.command("bots")
-def bots(
-    url: Annotated[str, typer.Option(help="Base URL of the running study server, e.g. http://127.0.0.1:8000.")],
-    study: Annotated[str, typer.Option(help="Study slug.")],
-    n: Annotated[int, typer.Option("-n", help="Number of simulated participants.")] = 2,
-    beta: Annotated[float, typer.Option(help="Rationality of the bots' Boltzmann answers (Eq. 1).")] = 10.0,
-    concurrency: Annotated[int, typer.Option(help="Bots taking part at the same time.")] = 2,
-    seed: Annotated[int, typer.Option(help="Seed of the bots' personas, answers and noise.")] = 0,
-    admin_token: Annotated[
-        str | None, typer.Option(help="Admin token (default: INTERJECT_ADMIN_TOKEN or var/admin_token).")
-    ] = None,
-    state: Annotated[
-        Path | None, typer.Option(help="Bots' link codes, for resuming (default: var/bots/<study>-seed<S>.json).")
-    ] = None,
-) -> None:
-    """Simulated participants, marked synthetic, that take part through the server's HTTP and WebSocket API."""
-    import asyncio
-
-    from analysis.bots import BotSettings, run_bots, summary_lines
-
-    token = admin_token or _local_admin_token()
-    settings = BotSettings(base_url=url.rstrip("/"), slug=study, seed=seed, beta=beta)
-    results = asyncio.run(run_bots(settings, n, token, concurrency, state))
-    for line in summary_lines(results):
-        typer.echo(line)
-    if any(result.status != "completed" for result in results):
-        raise typer.Exit(1)
-
-
-def _local_admin_token() -> str:
-    """The admin token this machine's server uses (its settings, or the token file it generated)."""
-    from backend.server.settings import Settings
-
-    settings = Settings()
-    if settings.admin_token is not None:
-        return settings.admin_token.get_secret_value()
-    if settings.admin_token_file.is_file():
-        return settings.admin_token_file.read_text(encoding="utf-8").strip()
-    raise typer.BadParameter("no admin token: pass --admin-token (the server prints it at its first start)")
-
-
-@app.command("bench")
 def bench(
     name: Annotated[str | None, typer.Argument(help="One benchmark to run (default: all).")] = None,
     out_dir: Annotated[Path, typer.Option(help="Folder for the JSON results.")] = Path("var/bench"),
@@ -362,62 +295,3 @@ def bench(
     from backend.bench import run_benchmarks
 
     run_benchmarks(name, out_dir)
-
-
-@protocol_app.command("validate")
-def protocol_validate(
-    file: Annotated[Path, typer.Argument(help="Protocol YAML file.")],
-) -> None:
-    """Check a study protocol; print every problem with its line and column in the file."""
-    from backend.server.commands import validate_protocol_file
-
-    raise typer.Exit(validate_protocol_file(file))
-
-
-@protocol_app.command("schema")
-def protocol_schema(
-    out: Annotated[Path | None, typer.Option(help="File to write (default: standard output).")] = None,
-) -> None:
-    """Print the JSON Schema of study protocols (committed as study_protocols/protocol.schema.json)."""
-    from backend.server.commands import print_protocol_schema
-
-    print_protocol_schema(out)
-
-
-@db_app.command("upgrade")
-def db_upgrade(
-    db: Annotated[str | None, typer.Option(help="Database URL (default: INTERJECT_DATABASE_URL or SQLite).")] = None,
-) -> None:
-    """Migrate the database to the newest schema (deployments run this once before the app instances start)."""
-    from backend.server.commands import upgrade_database_command
-
-    upgrade_database_command(db)
-
-
-@db_app.command("current")
-def db_current(
-    db: Annotated[str | None, typer.Option(help="Database URL (default: INTERJECT_DATABASE_URL or SQLite).")] = None,
-) -> None:
-    """Print the database's schema revision and the newest one shipped (exit 1 when they differ)."""
-    from backend.server.commands import current_database_command
-
-    raise typer.Exit(current_database_command(db))
-
-
-@app.command("serve")
-def serve(
-    protocol: Annotated[
-        Path | None, typer.Option(help="Study protocol YAML (default: study_protocols/demo.yaml).")
-    ] = None,
-    db: Annotated[str | None, typer.Option(help="Database URL (default: SQLite under var/).")] = None,
-    host: Annotated[str | None, typer.Option(help="Interface to listen on (default 127.0.0.1).")] = None,
-    port: Annotated[int | None, typer.Option(help="TCP port (default 8000).")] = None,
-) -> None:
-    """Run the study server: migrate the database, register the protocol's study, print the links, serve."""
-    from backend.server.commands import serve as run_server
-
-    run_server(protocol, db, host, port)
-
-
-if __name__ == "__main__":
-    app()
