@@ -25,6 +25,8 @@ Result: a long DataFrame with columns ``participant, condition, metric, value, s
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import pandas as pd
 from pydantic import ValidationError
@@ -125,14 +127,21 @@ def participant_metrics(data: StudyData) -> pd.DataFrame:
     return frame.sort_values(["metric", "condition", "participant"], kind="stable").reset_index(drop=True)
 
 
-def _adherence_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
+def _with_stated_preferences(
+    data: StudyData, episodes: pd.DataFrame, table: str
+) -> Iterator[tuple[str, str, pd.Series, pd.DataFrame]]:
+    """(participant, condition, stated preferences, rows) for each group of ``table``'s rows of ``episodes``;
+    participants who stated no preferences are left out."""
     preferences = stated_preferences(data).set_index("participant")
-    frames = data["ego_frames"].merge(episodes[["episode_id", "participant", "condition"]], on="episode_id")
+    rows = data[table].merge(episodes[["episode_id", "participant", "condition"]], on="episode_id")
+    for (participant, condition), group in rows.groupby(["participant", "condition"], sort=True):
+        if participant in preferences.index:
+            yield participant, condition, preferences.loc[participant], group
+
+
+def _adherence_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
     rows = []
-    for (participant, condition), group in frames.groupby(["participant", "condition"], sort=True):
-        if participant not in preferences.index:
-            continue
-        stated = preferences.loc[participant]
+    for participant, condition, stated, group in _with_stated_preferences(data, episodes, "ego_frames"):
         if stated["priority"] == "speed" and np.isfinite(stated["preferred_speed_m_s"]):
             preferred = float(stated["preferred_speed_m_s"])
             mean_speed = float(group["speed_m_s"].mean())
@@ -182,13 +191,9 @@ def episode_return(steps: pd.DataFrame, task: DrivingTask) -> float:
 
 
 def _return_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
-    preferences = stated_preferences(data).set_index("participant")
-    steps = data["step_features"].merge(episodes[["episode_id", "participant", "condition"]], on="episode_id")
     rows = []
-    for (participant, condition), group in steps.groupby(["participant", "condition"], sort=True):
-        if participant not in preferences.index:
-            continue
-        task = stated_task(preferences.loc[participant])
+    for participant, condition, stated, group in _with_stated_preferences(data, episodes, "step_features"):
+        task = stated_task(stated)
         if task is None:
             continue
         returns = [episode_return(episode, task) for _, episode in group.groupby("episode_id", sort=True)]
