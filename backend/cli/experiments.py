@@ -16,19 +16,29 @@ train_app = typer.Typer(
     help="Train Q-libraries (stable-baselines3), with checkpoints and resume.", no_args_is_help=True
 )
 
+#: options every sweep takes
+SweepCsv = Annotated[Path, typer.Option(help="CSV file to write, one row per (method, parameter).")]
+SweepPlot = Annotated[Path | None, typer.Option(help="PNG file for the Pareto frontiers.")]
+SweepGrids = Annotated[
+    list[str] | None, typer.Option(help="METHOD=V1,V2,... (repeatable); default: the paper's grids.")
+]
+LibrarySeed = Annotated[int, typer.Option(help="Seed of the library's tasks or goals.")]
+ExpertBeta = Annotated[float, typer.Option(help="Precision of the robot's model and of the expert.")]
+Workers = Annotated[int, typer.Option(help="Worker processes (0 = one per core).")]
+
 
 @sweep_app.command("gridworld")
 def sweep_gridworld(
     map_name: Annotated[str, typer.Option("--map", help="GridWorld variant: empty, maze or rooms.")],
-    out: Annotated[Path, typer.Option(help="CSV file to write, one row per (method, parameter).")],
-    plot: Annotated[Path | None, typer.Option(help="PNG file for the Pareto frontiers.")] = None,
+    out: SweepCsv,
+    plot: SweepPlot = None,
     episodes: Annotated[int, typer.Option(help="Episodes per (method, parameter) point.")] = 200,
     seed: Annotated[int, typer.Option(help="Seed of the goal and answer randomness.")] = 0,
     expert: Annotated[str, typer.Option(help="Simulated expert: 'boltzmann' or 'argmax'.")] = "boltzmann",
     beta: Annotated[
         float, typer.Option(help="Precision of the robot's human model (and of a Boltzmann expert).")
     ] = 10.0,
-    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+    workers: Workers = 0,
 ) -> None:
     """Run the paper's GridWorld parameter grids for EVOI, Uncertainty and Random."""
     from analysis.sweeps.gridworld import GridSweepConfig, run_gridworld_sweep
@@ -50,19 +60,17 @@ def parse_grids(specs: list[str]) -> dict[str, tuple[float, ...]]:
 
 @sweep_app.command("driving")
 def sweep_driving(
-    out: Annotated[Path, typer.Option(help="CSV file to write, one row per (method, parameter).")],
-    plot: Annotated[Path | None, typer.Option(help="PNG file for the Pareto frontiers.")] = None,
+    out: SweepCsv,
+    plot: SweepPlot = None,
     episodes: Annotated[int, typer.Option(help="Evaluation episodes per point.")] = 50,
     hypotheses: Annotated[int, typer.Option(help="Tasks in the robot's library.")] = 100,
     seed: Annotated[int, typer.Option(help="Seed of evaluation tasks, traffic, expert and strategies.")] = 0,
-    library_seed: Annotated[int, typer.Option(help="Seed of the library's tasks.")] = 1,
-    beta: Annotated[float, typer.Option(help="Precision of the robot's model and of the expert.")] = 10.0,
+    library_seed: LibrarySeed = 1,
+    beta: ExpertBeta = 10.0,
     duration: Annotated[int, typer.Option(help="Episode length [s].")] = 40,
-    grid: Annotated[
-        list[str] | None, typer.Option(help="METHOD=V1,V2,... (repeatable); default: the paper's grids.")
-    ] = None,
+    grid: SweepGrids = None,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
-    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+    workers: Workers = 0,
 ) -> None:
     """The paper's driving simulation: EVOI, Uncertainty and Random with a simulated Boltzmann expert."""
     from analysis.sweeps.driving import PAPER_DRIVING_GRIDS, DrivingSweepConfig, run_driving_sweep
@@ -83,21 +91,19 @@ def sweep_driving(
 
 @sweep_app.command("pushing")
 def sweep_pushing(
-    out: Annotated[Path, typer.Option(help="CSV file to write, one row per (method, parameter).")],
-    plot: Annotated[Path | None, typer.Option(help="PNG file for the Pareto frontiers.")] = None,
+    out: SweepCsv,
+    plot: SweepPlot = None,
     episodes: Annotated[int, typer.Option(help="Evaluation episodes per point.")] = 100,
     hypotheses: Annotated[int, typer.Option(help="Goals in the robot's library.")] = 32,
     pairs: Annotated[int, typer.Option(help="M, candidate pairs sampled per decision (the original used 200).")] = 32,
     seed: Annotated[int, typer.Option(help="Seed of goals, starts, expert and strategies.")] = 0,
-    library_seed: Annotated[int, typer.Option(help="Seed of the library's goals.")] = 1,
-    beta: Annotated[float, typer.Option(help="Precision of the robot's model and of the expert.")] = 10.0,
-    grid: Annotated[
-        list[str] | None, typer.Option(help="METHOD=V1,V2,... (repeatable); default: the paper's grids.")
-    ] = None,
+    library_seed: LibrarySeed = 1,
+    beta: ExpertBeta = 10.0,
+    grid: SweepGrids = None,
     model_dir: Annotated[
         Path | None, typer.Option(help="Folder of the actor-critic (default: the shipped one).")
     ] = None,
-    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+    workers: Workers = 0,
 ) -> None:
     """The paper's block-pushing simulation: continuous EVOI, Uncertainty and Random, Boltzmann expert."""
     from analysis.sweeps.pushing import PAPER_PUSHING_GRIDS, PushingSweepConfig, run_pushing_sweep
@@ -216,7 +222,7 @@ def evaluate_driving(
     duration: Annotated[int, typer.Option(help="Episode length [s].")] = 40,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     write_manifest: Annotated[bool, typer.Option(help="Store the figures in the model's manifest.")] = False,
-    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+    workers: Workers = 0,
 ) -> None:
     """Greedy task-conditioned policy on held-out tasks: return, crashes, adherence, task specificity."""
     from models.driving.artifact import PRETRAINED_DIR
