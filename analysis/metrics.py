@@ -25,7 +25,7 @@ Result: a long DataFrame with columns ``participant, condition, metric, value, s
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 import pandas as pd
@@ -74,21 +74,26 @@ def study_episodes(data: StudyData) -> pd.DataFrame:
     return chosen[columns].rename(columns={"id": "episode_id", "condition_id": "condition"})
 
 
-def repetitive_count(query_decisions: pd.DataFrame) -> int:
-    """Decision steps whose first asked pair equals the previous decision step's last asked pair.
+def repetitive_steps(asked: Iterable[tuple[int, int, int]]) -> int:
+    """Decision steps whose first asked pair equals the previous decision step's last asked pair (the paper's
+    repetitive questions: consecutive decision steps asking the same question).
 
-    :param query_decisions: one episode's query decisions with ``step_index, sub_index, query_a, query_b``.
+    :param asked: ``(step_index, action_a, action_b)`` of every question of one episode, in the order asked;
+        a pair is unordered.
     """
-    if query_decisions.empty:
-        return 0
-    ordered = query_decisions.sort_values(["step_index", "sub_index"], kind="stable")
-    pairs = [frozenset((int(a), int(b))) for a, b in zip(ordered["query_a"], ordered["query_b"], strict=True)]
-    steps = ordered["step_index"].to_numpy()
-    firsts, lasts = {}, {}
-    for step, pair in zip(steps, pairs, strict=True):
+    firsts: dict[int, frozenset[int]] = {}
+    lasts: dict[int, frozenset[int]] = {}
+    for step, a, b in asked:
+        pair = frozenset((int(a), int(b)))
         firsts.setdefault(int(step), pair)
         lasts[int(step)] = pair
     return sum(1 for step, pair in firsts.items() if lasts.get(step - 1) == pair)
+
+
+def repetitive_count(query_decisions: pd.DataFrame) -> int:
+    """:func:`repetitive_steps` of one episode's query decisions (``step_index, sub_index, query_a, query_b``)."""
+    ordered = query_decisions.sort_values(["step_index", "sub_index"], kind="stable")
+    return repetitive_steps(zip(ordered["step_index"], ordered["query_a"], ordered["query_b"], strict=True))
 
 
 def _per_episode(data: StudyData, episodes: pd.DataFrame) -> pd.DataFrame:

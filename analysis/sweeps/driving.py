@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.metrics import repetitive_steps
 from analysis.pareto import SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
@@ -32,7 +33,16 @@ PAPER_DRIVING_GRIDS: dict[str, tuple[float, ...]] = {
     "uncertainty": (30.67, 46.0, 69.0, 103.5, 155.25),
     "random": (0.025, 0.05, 0.1, 0.2, 0.4),
 }
-DRIVING_CSV_COLUMNS = ("method", "param", "mean_queries", "mean_score", "se_score", "episodes", "crash_rate")
+DRIVING_CSV_COLUMNS = (
+    "method",
+    "param",
+    "mean_queries",
+    "mean_score",
+    "se_score",
+    "episodes",
+    "crash_rate",
+    "mean_repetitive",
+)
 
 
 @dataclass(frozen=True)
@@ -66,6 +76,7 @@ class DrivingEpisode:
     queries: int
     crashed: bool
     steps: int
+    repetitive: int  # decision steps asking the previous step's question again (analysis.metrics)
 
 
 @cache
@@ -106,12 +117,14 @@ def run_driving_episode(
     obs, _ = env.reset(seed=traffic_seed, options={"task": true_task})
     agent.reset()
     score, crashed, steps = 0.0, False, 0
+    asked: list[tuple[int, int, int]] = []
     while True:
         agent.observe(obs)
         q_true = network.q_from_features(network.observation_part(obs), true_features)[0]
         decision = agent.decide(strategy_rng)
         while decision.is_query:
             first, second = decision.pair
+            asked.append((steps, first, second))
             chosen = 0 if expert.prefers_first(q_true[first], q_true[second], expert_rng) else 1
             agent.learn(decision, chosen)
             decision = agent.decide(strategy_rng)
@@ -120,15 +133,16 @@ def run_driving_episode(
         steps += 1
         if terminated or truncated:
             crashed = bool(info.get("crashed", False))
-            return DrivingEpisode(score, agent.n_queries, crashed, steps)
+            return DrivingEpisode(score, agent.n_queries, crashed, steps, repetitive_steps(asked))
 
 
 @dataclass(frozen=True)
 class DrivingPoint:
-    """A sweep point with the crash rate the driving CSV adds."""
+    """A sweep point with the crash rate and repetitive questions the driving CSV adds."""
 
     point: SweepPoint
     crash_rate: float
+    mean_repetitive: float
 
 
 def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> DrivingPoint:
@@ -148,7 +162,8 @@ def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> 
     point = SweepPoint(
         method, float(param), float(np.mean([r.queries for r in results])), float(scores.mean()), se, len(results)
     )
-    return DrivingPoint(point, float(np.mean([r.crashed for r in results])))
+    crash_rate = float(np.mean([r.crashed for r in results]))
+    return DrivingPoint(point, crash_rate, float(np.mean([r.repetitive for r in results])))
 
 
 def _run_job(job: tuple[DrivingSweepConfig, str, float]) -> DrivingPoint:
@@ -177,6 +192,7 @@ def write_driving_csv(points: list[DrivingPoint], out: Path) -> None:
                     f"{p.se_score:.4f}",
                     p.episodes,
                     f"{item.crash_rate:.4f}",
+                    f"{item.mean_repetitive:.4f}",
                 ]
             )
 

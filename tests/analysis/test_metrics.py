@@ -11,7 +11,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from analysis.data import StudyDataError, load_study
-from analysis.metrics import participant_metrics, repetitive_count
+from analysis.metrics import participant_metrics, repetitive_count, repetitive_steps
 from backend.envs.highway import RewardFeatures
 from backend.server.db.base import utcnow
 from backend.server.db.models import Study
@@ -196,3 +196,19 @@ def test_unknown_study_and_bad_source(tmp_path):
         load_study(url, "other")
     with pytest.raises(StudyDataError):
         load_study(tmp_path / "missing")
+
+
+@pytest.mark.parametrize(
+    ("asked", "expected"),
+    [
+        ([], 0),
+        ([(0, 1, 2), (1, 2, 1)], 1),  # unordered: (2, 1) repeats (1, 2)
+        ([(0, 1, 2), (2, 1, 2)], 0),  # step 1 asked nothing: not consecutive decision steps
+        ([(0, 1, 2), (0, 0, 3), (1, 1, 2), (2, 3, 0)], 0),  # step 1 repeats step 0's first, not its last pair
+        ([(0, 1, 2), (1, 1, 2), (1, 0, 4), (2, 0, 4), (3, 0, 4)], 3),
+    ],
+)
+def test_repetitive_steps_compare_each_steps_first_question_with_the_previous_steps_last(
+    asked: list[tuple[int, int, int]], expected: int
+) -> None:
+    assert repetitive_steps(asked) == expected

@@ -27,8 +27,9 @@ def test_point_is_reproducible_and_counts_queries(dev_model_dir):
     again = run_driving_point(config(dev_model_dir), "random", 1.0)
     assert first == again
     assert first.point.mean_queries >= 3  # p = 1 asks at every decision (3 steps per episode)
+    assert 0.0 <= first.mean_repetitive <= 2  # at most every step after the first repeats its predecessor
     silent = run_driving_point(config(dev_model_dir), "random", 0.0)
-    assert silent.point.mean_queries == 0.0
+    assert silent.point.mean_queries == 0.0 and silent.mean_repetitive == 0.0
     assert 0.0 <= silent.crash_rate <= 1.0
 
 
