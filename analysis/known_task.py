@@ -1,0 +1,103 @@
+"""What the study's network does when it knows each participant's stated task: the ceiling of adherence.
+
+No querying method can make the car adhere to a participant's speed or lane better than the network's own
+greedy policy for that participant's task does, up to chance: learning the task only moves the robot toward
+that policy. This drives every participant's stated task (:func:`analysis.metrics.stated_task`) with the greedy
+task-conditioned policy on the study's own scenarios (each distinct episode seed and duration of the
+participant's completed study episodes, once) and measures speed non-adherence (speed-first participants) and
+lane adherence (lane-first participants) over the ego's 15 Hz sub-steps, as :mod:`analysis.metrics` does over
+the stored ego frames. The network must be the one the study ran with (``model_sha256`` of its episodes).
+
+Run: ``python -m analysis.known_task --db sqlite:///study.sqlite3 --out known_task.csv``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import pandas as pd
+import typer
+
+from analysis.data import StudyData, load_study
+from analysis.metrics import stated_preferences, stated_task, study_episodes
+from backend.compute import run_jobs
+from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.tasks import DrivingTask
+from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior, read_manifest
+
+
+class KnownTaskError(ValueError):
+    """The study ran with another network than the one given."""
+
+
+def drive_known_task(job: tuple[Path, DrivingTask, int, float]) -> tuple[list[float], list[int]]:
+    """The ego's speeds [m/s] and lanes over the sub-steps of one greedy drive of ``task`` on scenario ``seed``."""
+    model_dir, task, seed, duration_s = job
+    network, prior = load_network(model_dir), load_task_prior(model_dir)
+    env = InterjectHighwayEnv(config={"duration": duration_s, "task_prior": prior.name}, conditioned=True)
+    features = network.task_features(task.encode(prior)[None])
+    obs, _ = env.reset(seed=seed, options={"task": task})
+    speeds, lanes = [], []
+    while True:
+        q = network.q_from_features(network.observation_part(obs), features)[0]
+        obs, _, terminated, truncated, info = env.step(int(np.argmax(q)))
+        speeds += [sub.speed for sub in info["substeps"]]
+        lanes += [sub.lane for sub in info["substeps"]]
+        if terminated or truncated:
+            env.close()
+            return speeds, lanes
+
+
+def known_task_metrics(data: StudyData, model_dir: Path = PRETRAINED_DIR, workers: int = 0) -> pd.DataFrame:
+    """One row per participant with a usable stated task: ``participant, priority, metric, value``."""
+    sha = read_manifest(model_dir)["sha256"]
+    ran_with = set(data["episodes"]["model_sha256"].dropna())
+    if ran_with and ran_with != {sha}:
+        raise KnownTaskError(f"the study ran with network {sorted(ran_with)}, not {sha} from {model_dir}")
+    episodes = study_episodes(data).merge(data["episodes"][["id", "seed"]], left_on="episode_id", right_on="id")
+    preferences = stated_preferences(data).set_index("participant")
+    people, jobs = [], []
+    for participant, group in episodes.groupby("participant", sort=True):
+        task = stated_task(preferences.loc[participant]) if participant in preferences.index else None
+        if task is None:
+            continue
+        scenarios = sorted(set(zip(group["seed"].astype(int), group["duration_s"].astype(float), strict=True)))
+        people.append((participant, task, preferences.loc[participant]["priority"], len(scenarios)))
+        jobs += [(model_dir, task, seed, duration) for seed, duration in scenarios]
+    drives = iter(run_jobs(drive_known_task, jobs, workers, desc="known-task drives"))
+    rows = []
+    for participant, task, priority, count in people:
+        speeds, lanes = [], []
+        for _ in range(count):
+            drive_speeds, drive_lanes = next(drives)
+            speeds += drive_speeds
+            lanes += drive_lanes
+        if priority == "speed":
+            value = 100.0 * abs(float(np.mean(speeds)) - task.desired_speed) / task.desired_speed
+            rows.append((participant, priority, "speed_non_adherence_percent", value))
+        elif priority == "lane":
+            rows.append(
+                (participant, priority, "lane_adherence", float(np.mean(np.array(lanes) == task.preferred_lane)))
+            )
+    return pd.DataFrame(rows, columns=["participant", "priority", "metric", "value"])
+
+
+def main(
+    db: Annotated[str, typer.Option(help="Study database URL, or an export zip or folder.")],
+    out: Annotated[Path, typer.Option(help="CSV file, one row per participant.")],
+    model_dir: Annotated[Path, typer.Option(help="The network the study ran with.")] = PRETRAINED_DIR,
+    workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+) -> None:
+    """Write the known-task ceiling per participant and print its mean ± SE per metric."""
+    rows = known_task_metrics(load_study(db), model_dir, workers)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows.to_csv(out, index=False, float_format="%.6f")
+    for metric, values in rows.groupby("metric")["value"]:
+        se = values.std(ddof=1) / np.sqrt(len(values)) if len(values) > 1 else 0.0
+        typer.echo(f"{metric}: {values.mean():.4g} ± {se:.2g} (n = {len(values)})")
+
+
+if __name__ == "__main__":
+    typer.run(main)
