@@ -113,15 +113,23 @@ def test_shipped_policy_meets_the_success_bar():
     assert evaluation["success_rate"] >= 0.7
 
 
+#: how far a regenerated mean score may fall from the committed one on another CPU: numpy's matrix products
+#: go through OpenBLAS, whose kernel is chosen per CPU and rounds differently, and the pushing dynamics carry
+#: a last-bit difference into the score. Measured for the row below: 0.31634 (Haswell and Zen kernels),
+#: 0.31605 (Sandybridge), 0.3165 committed (written on another machine); its SE is 0.0384.
+CROSS_CPU_SCORE_TOLERANCE = 2e-3
+
+
 @pytest.mark.slow
-def test_a_committed_row_regenerates_exactly():
+def test_a_committed_row_regenerates_up_to_the_cpus_rounding():
     # The committed sweep: 60 episodes, 24 goal hypotheses, M = 24 pairs, seed 0, library seed 1 (README).
     rows = {(p.method, p.param): p for p in committed_points()}
     expected = rows[("random", 0.111)]
     config = PushingSweepConfig(episodes=60, n_hypotheses=24, n_pairs=24)
     regenerated = run_pushing_point(config, "random", 0.111).point
-    assert regenerated.mean_queries == pytest.approx(expected.mean_queries, abs=1e-4)
-    assert regenerated.mean_score == pytest.approx(expected.mean_score, abs=1e-4)
+    assert regenerated.mean_queries == pytest.approx(expected.mean_queries, abs=1e-4)  # the same questions
+    assert regenerated.mean_score == pytest.approx(expected.mean_score, abs=CROSS_CPU_SCORE_TOLERANCE)
+    assert run_pushing_point(config, "random", 0.111).point == regenerated  # and exactly so on one machine
 
 
 def test_with_the_originals_200_pairs_evoi_stays_above_both_baselines():
