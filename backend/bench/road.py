@@ -4,7 +4,7 @@ Both sides run the same episodes (same seeds, same actions, stepped alternately)
 in this process, and are timed in process CPU seconds (the machine may be shared; CPU time is what decides how
 many participants a server holds). Cases: the bare step, the step with all 15 sub-step frames rendered off
 screen, the same plus PNG encoding, and a query (both options previewed for one policy step, rendered, then
-the step); the stock side draws with highway-env's own lane markings (:func:`stock_lane_graphics`). One row
+the step); the stock side (``fast=False``) also draws with highway-env's own lane markings. One row
 times a frame alone (fast lane markings against stock, same scene). Two more rows record the codec choice of
 :mod:`backend.envs.frames` (PNG against JPEG at quality 80, per frame).
 """
@@ -48,10 +48,9 @@ def _paired_costs(
             env.reset(seed=seed)
         for action in _actions(seed, STEPS_PER_SEED):
             for fast, env in envs.items():
-                with nullcontext() if fast else stock_lane_graphics():
-                    start = time.process_time()
-                    work(env, action)
-                    totals[fast] += time.process_time() - start
+                start = time.process_time()
+                work(env, action)
+                totals[fast] += time.process_time() - start
             count += 1
             if envs[False].vehicle.crashed:  # the two sides are identical, so they end together
                 for env in envs.values():

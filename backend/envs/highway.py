@@ -30,6 +30,7 @@ for bit; ``fast=False`` keeps the stock ``Road``. Frames of all 15 sub-steps of 
 from __future__ import annotations
 
 import copy
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -133,7 +134,8 @@ class InterjectHighwayEnv(HighwayEnv):
     :param config: overrides of :data:`PAPER_CONFIG` (highway-env keys, e.g. ``screen_width``).
     :param render_mode: ``"rgb_array"`` for off-screen frames (needs ``SDL_VIDEODRIVER=offscreen``, which is
         set if unset), or None.
-    :param fast: install the exact :class:`~backend.envs.fastroad.FastRoad` (else the stock ``Road``).
+    :param fast: install the exact :class:`~backend.envs.fastroad.FastRoad` and draw frames with the exact
+        fast lane markings of :mod:`~backend.envs.lanegraphics` (else the stock ``Road`` and stock drawing).
     :param task: the task of every episode; None draws one from the prior at every reset. A
         ``reset(options={"task": ...})`` overrides either for that episode.
     :param capture_frames: keep the frames of all sub-steps of the last step in :attr:`frames`.
@@ -294,7 +296,8 @@ class InterjectHighwayEnv(HighwayEnv):
             raise EnvError('frames need render_mode="rgb_array"')
         if self.viewer is None:
             self.viewer = EnvViewer(self)
-        self.viewer.display()
+        with nullcontext() if self.fast else lanegraphics.stock_lane_graphics():
+            self.viewer.display()
         return grab_frame(self.viewer)
 
     # -- reward ---------------------------------------------------------------------------------------------

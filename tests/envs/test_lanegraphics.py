@@ -54,18 +54,18 @@ def test_every_lane_kind_draws_the_stock_pixels_from_any_view(name: str) -> None
 
 def test_rendered_episodes_are_pixel_identical_to_stock() -> None:
     fast = InterjectHighwayEnv(render_mode="rgb_array", capture_frames=True)
-    stock = InterjectHighwayEnv(render_mode="rgb_array", capture_frames=True)
+    stock = InterjectHighwayEnv(render_mode="rgb_array", capture_frames=True, fast=False)  # stock road and drawing
     actions = [IDLE, LANE_LEFT, FASTER, LANE_RIGHT, SLOWER, IDLE]
     for seed in (0, 5):
         fast.reset(seed=seed)
         stock.reset(seed=seed)
         for action in actions:
             fast.step(action)
-            with stock_lane_graphics():
-                stock.step(action)
+            stock.step(action)
             assert len(fast.frames) == len(stock.frames) == 15
             for ours, theirs in zip(fast.frames, stock.frames, strict=True):
                 np.testing.assert_array_equal(ours, theirs)
+    assert LaneGraphics.__dict__["draw_stripes"].__func__ is fast_draw_stripes  # the stock env put it back
 
 
 def test_the_stock_functions_come_back_inside_the_block_and_leave_after_it() -> None:
