@@ -11,7 +11,6 @@ go to ``var/scale/scale_test.json`` and standard output.
 from __future__ import annotations
 
 import json
-import textwrap
 import time
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
@@ -30,6 +29,7 @@ from tests.deploy.leases import lease_history, overlaps
 from tests.deploy.participants import Participant as SimulatedParticipant
 from tests.deploy.participants import run_participant
 from tests.deploy.proxy import NginxProxy
+from tests.protocols import FINAL_SURVEY, small_protocol
 from tests.server.live import LiveServer, free_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.scale]
@@ -37,24 +37,11 @@ pytestmark = [pytest.mark.slow, pytest.mark.scale]
 PARTICIPANTS = 4
 INSTANCES = 2
 LEASE_S = 3.0
-SCALE_STUDY = textwrap.dedent(
-    """\
-    slug: scale
-    title: Scale study
-    conditions:
-      - {id: cond_alpha, method: evoi, c: 0.001}
-      - {id: cond_beta, method: random, p: 0.4}
-    episodes: {per_condition: 1, duration_s: 6, seeds: [3], countdown_s: 0}
-    entry: {prolific: false, links: false, anonymous: true}
-    consent: {text: Please agree.}
-    block_survey:
-      title: About this car
-      items: [{id: drove_well, kind: likert, text: It drove well.}]
-    final_survey:
-      title: End
-      items: [{id: comments, kind: text, text: "Comments?", required: false}]
-    hypotheses: {count: 40, seed: 5}
-    """
+SCALE_STUDY = small_protocol(
+    "scale",
+    ["{id: cond_alpha, method: evoi, c: 0.001}", "{id: cond_beta, method: random, p: 0.4}"],
+    "{per_condition: 1, duration_s: 6, seeds: [3], countdown_s: 0}",
+    FINAL_SURVEY + "hypotheses: {count: 40, seed: 5}\n",
 )
 
 

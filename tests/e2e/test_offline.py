@@ -7,7 +7,6 @@ connection, and stored once whether or not the first send had arrived).
 from __future__ import annotations
 
 import re
-import textwrap
 import time
 from collections import Counter
 from collections.abc import Iterator
@@ -19,22 +18,14 @@ from sqlalchemy import select
 
 from backend.server.db.models import ClientEvent, Decision, Episode, Query, QueryStatus
 from tests.e2e.conftest import VIEWPORT, LiveServer, serve
+from tests.protocols import small_protocol
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
-OFFLINE_STUDY = textwrap.dedent(
-    """\
-    slug: offline
-    title: Offline study
-    conditions:
-      - {id: cond_alpha, method: random, p: 0.5}
-    episodes: {per_condition: 1, duration_s: 10, seeds: [6], countdown_s: 1}
-    entry: {prolific: false, links: false, anonymous: true}
-    consent: {text: Please agree.}
-    block_survey:
-      title: About this car
-      items: [{id: drove_well, kind: likert, text: It drove well.}]
-    """
+OFFLINE_STUDY = small_protocol(
+    "offline",
+    ["{id: cond_alpha, method: random, p: 0.5}"],
+    "{per_condition: 1, duration_s: 10, seeds: [6], countdown_s: 1}",
 )
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import textwrap
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,25 +13,17 @@ from sqlalchemy import select
 from backend.server.app import create_app
 from backend.server.db.models import Episode
 from backend.server.protocol import parse_protocol
+from tests.protocols import small_protocol
 from tests.server.conftest import make_settings
 
 with warnings.catch_warnings():
     warnings.filterwarnings("ignore", message="Using `httpx` with `starlette.testclient` is deprecated")
     from fastapi.testclient import TestClient
 
-STUDY = textwrap.dedent(
-    """\
-    slug: lease
-    title: Lease study
-    conditions:
-      - {id: cond_alpha, method: random, p: 0.4}
-    episodes: {per_condition: 1, duration_s: 4, seeds: [6], countdown_s: 0}
-    entry: {prolific: false, links: false, anonymous: true}
-    consent: {text: Please agree.}
-    block_survey:
-      title: About this car
-      items: [{id: drove_well, kind: likert, text: It drove well.}]
-    """
+STUDY = small_protocol(
+    "lease",
+    ["{id: cond_alpha, method: random, p: 0.4}"],
+    "{per_condition: 1, duration_s: 4, seeds: [6], countdown_s: 0}",
 )
 MODEL = "0" * 64
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import random
-import textwrap
 import threading
 import time
 from collections import Counter
@@ -38,6 +37,7 @@ from backend.server.db.models import (
 from backend.server.episodes.spec import EpisodeSpec, FeatureRow, FrameRow
 from backend.server.protocol import parse_protocol
 from models.driving.artifact import load_network
+from tests.protocols import FINAL_SURVEY, small_protocol
 from tests.server.conftest import METHOD_WORDS
 from tests.server.episodes.offline import drive_offline
 from tests.server.live import LiveServer
@@ -46,39 +46,17 @@ from tests.server.walk import socket_finisher, strings_in, walk_participant
 
 pytestmark = pytest.mark.slow
 
-DRIVE_STUDY = textwrap.dedent(
-    """\
-    slug: drive
-    title: Drive study
-    conditions:
-      - {id: cond_alpha, method: evoi, c: 0.001}
-      - {id: cond_beta, method: random, p: 0.4}
-    episodes: {per_condition: 2, duration_s: 4, seeds: [3, 4], countdown_s: 0}
-    entry: {prolific: false, links: false, anonymous: true}
-    consent: {text: Please agree.}
-    block_survey:
-      title: About this car
-      items: [{id: drove_well, kind: likert, text: It drove well.}]
-    final_survey:
-      title: End
-      items: [{id: comments, kind: text, text: "Comments?", required: false}]
-    hypotheses: {count: 60, seed: 5}
-    """
+DRIVE_STUDY = small_protocol(
+    "drive",
+    ["{id: cond_alpha, method: evoi, c: 0.001}", "{id: cond_beta, method: random, p: 0.4}"],
+    "{per_condition: 2, duration_s: 4, seeds: [3, 4], countdown_s: 0}",
+    FINAL_SURVEY + "hypotheses: {count: 60, seed: 5}\n",
 )
 
-ONE_EPISODE = textwrap.dedent(
-    """\
-    slug: resume
-    title: Resume study
-    conditions:
-      - {id: cond_alpha, method: random, p: 0.4}
-    episodes: {per_condition: 1, duration_s: 8, seeds: [6], countdown_s: 0}
-    entry: {prolific: false, links: false, anonymous: true}
-    consent: {text: Please agree.}
-    block_survey:
-      title: About this car
-      items: [{id: drove_well, kind: likert, text: It drove well.}]
-    """
+ONE_EPISODE = small_protocol(
+    "resume",
+    ["{id: cond_alpha, method: random, p: 0.4}"],
+    "{per_condition: 1, duration_s: 8, seeds: [6], countdown_s: 0}",
 )
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import textwrap
 import time
 from collections import Counter
 from collections.abc import Iterator
@@ -19,25 +18,17 @@ from websockets.sync.client import ClientConnection
 
 from backend.server.db.models import Decision, EgoFrame, Query, QueryStatus
 from backend.server.ws.messages import FrameHeader, FrameKind
+from tests.protocols import small_protocol
 from tests.server.live import LiveServer
 from tests.server.stream_client import drive, lower_action, open_stream
 from tests.server.ws.test_stream import _enter, _server, _stored_answers
 
 pytestmark = pytest.mark.slow
 
-ERRORS_STUDY = textwrap.dedent(
-    """\
-    slug: errors
-    title: Errors study
-    conditions:
-      - {id: cond_alpha, method: random, p: 0.6}
-    episodes: {per_condition: 2, duration_s: 3, seeds: [6, 7], countdown_s: 0}
-    entry: {prolific: false, links: false, anonymous: true}
-    consent: {text: Please agree.}
-    block_survey:
-      title: About this car
-      items: [{id: drove_well, kind: likert, text: It drove well.}]
-    """
+ERRORS_STUDY = small_protocol(
+    "errors",
+    ["{id: cond_alpha, method: random, p: 0.6}"],
+    "{per_condition: 2, duration_s: 3, seeds: [6, 7], countdown_s: 0}",
 )
 
 
