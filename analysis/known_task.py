@@ -26,6 +26,7 @@ from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DrivingTask
 from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior, read_manifest
+from models.driving.evaluate import drive_greedy
 
 
 class KnownTaskError(ValueError):
@@ -37,17 +38,9 @@ def drive_known_task(job: tuple[Path, DrivingTask, int, float]) -> tuple[list[fl
     model_dir, task, seed, duration_s = job
     network, prior = load_network(model_dir), load_task_prior(model_dir)
     env = InterjectHighwayEnv(config={"duration": duration_s, "task_prior": prior.name}, conditioned=True)
-    features = network.task_features(task.encode(prior)[None])
-    obs, _ = env.reset(seed=seed, options={"task": task})
-    speeds, lanes = [], []
-    while True:
-        q = network.q_from_features(network.observation_part(obs), features)[0]
-        obs, _, terminated, truncated, info = env.step(int(np.argmax(q)))
-        speeds += [sub.speed for sub in info["substeps"]]
-        lanes += [sub.lane for sub in info["substeps"]]
-        if terminated or truncated:
-            env.close()
-            return speeds, lanes
+    trajectory = drive_greedy(network, env, task, seed)
+    env.close()
+    return trajectory.speeds.tolist(), trajectory.lanes.tolist()
 
 
 def known_task_metrics(data: StudyData, model_dir: Path = PRETRAINED_DIR, workers: int = 0) -> pd.DataFrame:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.compute import run_jobs
-from backend.envs.highway import InterjectHighwayEnv, RewardFeatures, task_reward
+from backend.envs.highway import InterjectHighwayEnv, RewardFeatures, SubStep, task_reward
 from backend.envs.tasks import DrivingTask, sample_tasks
 from models.driving.artifact import MANIFEST_FILE, PRETRAINED_DIR, load_network, load_task_prior
 
@@ -47,29 +47,41 @@ class EvaluationConfig:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """One greedy episode: its per-step reward features, lanes and speeds over sub-steps, and the outcome."""
+    """One greedy episode: its per-step reward features, the ego's 15 Hz sub-steps, and the outcome."""
 
     features: list[RewardFeatures]
-    lanes: list[int]
-    speeds: list[float]
+    substeps: list[SubStep]
     crashed: bool
 
+    @property
+    def lanes(self) -> np.ndarray:
+        """The ego's lane index at every sub-step."""
+        return np.array([s.lane for s in self.substeps], dtype=int)
 
-def drive_greedy(
-    config: EvaluationConfig, task: DrivingTask, traffic_seed: int, env: InterjectHighwayEnv, network
-) -> Trajectory:
-    """The greedy policy of ``task`` for one episode (``env`` has the network's task prior)."""
+    @property
+    def speeds(self) -> np.ndarray:
+        """The ego's stored speed [m/s] at every sub-step (what a study's ego frames hold)."""
+        return np.array([s.speed for s in self.substeps], dtype=float)
+
+    @property
+    def forward_speeds(self) -> np.ndarray:
+        """The ego's speed along the road [m/s] at every sub-step."""
+        return np.array([s.speed * float(np.cos(s.heading)) for s in self.substeps], dtype=float)
+
+
+def drive_greedy(network, env: InterjectHighwayEnv, task: DrivingTask, traffic_seed: int) -> Trajectory:
+    """One episode of ``task``'s greedy policy ``argmax_a Q(s, a; task)`` (``env`` has the network's prior)."""
     features_row = network.task_features(task.encode(env.prior)[None])
     obs, _ = env.reset(seed=traffic_seed, options={"task": task})
-    features, lanes, speeds = [], [], []
+    features: list[RewardFeatures] = []
+    substeps: list[SubStep] = []
     while True:
         q = network.q_from_features(network.observation_part(obs), features_row)[0]
         obs, _, terminated, truncated, info = env.step(int(np.argmax(q)))
         features.append(info["features"])
-        lanes += [s.lane for s in info["substeps"]]
-        speeds += [s.speed * float(np.cos(s.heading)) for s in info["substeps"]]
+        substeps += info["substeps"]
         if terminated or truncated:
-            return Trajectory(features, lanes, speeds, bool(info["crashed"]))
+            return Trajectory(features, substeps, bool(info["crashed"]))
 
 
 def _evaluate_task(job: tuple[EvaluationConfig, DrivingTask, list[DrivingTask]]) -> dict:
@@ -79,16 +91,14 @@ def _evaluate_task(job: tuple[EvaluationConfig, DrivingTask, list[DrivingTask]])
     env = InterjectHighwayEnv(
         config={"duration": config.duration, "task_prior": prior.name}, fast=True, conditioned=True
     )
-    trajectories = [
-        drive_greedy(config, task, config.traffic_seed + k, env, network) for k in range(config.episodes_per_task)
-    ]
+    trajectories = [drive_greedy(network, env, task, config.traffic_seed + k) for k in range(config.episodes_per_task)]
     env.close()
     returns_under = [
         float(np.mean([sum(task_reward(f, other) for f in t.features) for t in trajectories])) for other in all_tasks
     ]
     own_returns = [sum(task_reward(f, task) for f in t.features) for t in trajectories]
     lanes = np.concatenate([t.lanes for t in trajectories])
-    speeds = np.concatenate([t.speeds for t in trajectories])
+    speeds = np.concatenate([t.forward_speeds for t in trajectories])
     return {
         "return": float(np.mean(own_returns)),
         "crash_rate": float(np.mean([t.crashed for t in trajectories])),

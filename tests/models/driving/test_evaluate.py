@@ -26,7 +26,7 @@ def test_specificity_matrix_scores_each_trajectory_under_every_task(dev_model_di
     tasks = sample_tasks(np.random.default_rng(config.task_seed), 3)
     network = load_network(dev_model_dir)
     env = InterjectHighwayEnv(config={"duration": 3}, conditioned=True)
-    trajectory = drive_greedy(config, tasks[1], config.traffic_seed, env, network)
+    trajectory = drive_greedy(network, env, tasks[1], config.traffic_seed)
     for j, task in enumerate(tasks):
         assert matrix[1, j] == pytest.approx(sum(task_reward(f, task) for f in trajectory.features))
     assert rows[1]["return"] == pytest.approx(matrix[1, 1])
