@@ -42,7 +42,11 @@ DRIVING_CSV_COLUMNS = (
     "episodes",
     "crash_rate",
     "mean_repetitive",
+    "paired_gain",
+    "se_paired_gain",
 )
+#: the never-query agent (acting on the prior mean), the reference of the paired gains
+NEVER_QUERY = ("random", 0.0)
 
 
 @dataclass(frozen=True)
@@ -143,6 +147,19 @@ class DrivingPoint:
     point: SweepPoint
     crash_rate: float
     mean_repetitive: float
+    episodes: tuple[DrivingEpisode, ...] = ()
+
+    def paired_gain(self, reference: DrivingPoint) -> tuple[float, float]:
+        """Mean and standard error of this point's score minus ``reference``'s, episode by episode.
+
+        Every point drives the same tasks and traffic (common random numbers), so the paired difference
+        removes the traffic's share of the variance that the per-point standard errors carry.
+        """
+        if len(self.episodes) != len(reference.episodes):
+            raise ValueError("paired gains need points over the same episodes")
+        gains = np.array([a.score - b.score for a, b in zip(self.episodes, reference.episodes, strict=True)])
+        se = float(gains.std(ddof=1) / np.sqrt(len(gains))) if len(gains) > 1 else 0.0
+        return float(gains.mean()), se
 
 
 def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> DrivingPoint:
@@ -163,7 +180,7 @@ def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> 
         method, float(param), float(np.mean([r.queries for r in results])), float(scores.mean()), se, len(results)
     )
     crash_rate = float(np.mean([r.crashed for r in results]))
-    return DrivingPoint(point, crash_rate, float(np.mean([r.repetitive for r in results])))
+    return DrivingPoint(point, crash_rate, float(np.mean([r.repetitive for r in results])), tuple(results))
 
 
 def _run_job(job: tuple[DrivingSweepConfig, str, float]) -> DrivingPoint:
@@ -175,14 +192,26 @@ def run_driving_points(jobs: list[tuple[DrivingSweepConfig, str, float]], worker
     return run_jobs(_run_job, jobs, workers, desc="driving sweep")
 
 
+def never_query_point(points: list[DrivingPoint]) -> DrivingPoint | None:
+    """The sweep's never-query point (:data:`NEVER_QUERY`), if its grid has one."""
+    method, param = NEVER_QUERY
+    return next((p for p in points if p.point.method == method and p.point.param == param), None)
+
+
 def write_driving_csv(points: list[DrivingPoint], out: Path) -> None:
-    """One row per (method, parameter), columns :data:`DRIVING_CSV_COLUMNS`."""
+    """One row per (method, parameter), columns :data:`DRIVING_CSV_COLUMNS`.
+
+    The paired gain columns are each point's score minus the never-query point's, episode by episode; they
+    are empty when the grid has no never-query point (``random=0``).
+    """
     out.parent.mkdir(parents=True, exist_ok=True)
+    reference = never_query_point(points)
     with out.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(DRIVING_CSV_COLUMNS)
         for item in points:
             p = item.point
+            gain = item.paired_gain(reference) if reference is not None else None
             writer.writerow(
                 [
                     p.method,
@@ -193,6 +222,8 @@ def write_driving_csv(points: list[DrivingPoint], out: Path) -> None:
                     p.episodes,
                     f"{item.crash_rate:.4f}",
                     f"{item.mean_repetitive:.4f}",
+                    f"{gain[0]:.4f}" if gain else "",
+                    f"{gain[1]:.4f}" if gain else "",
                 ]
             )
 

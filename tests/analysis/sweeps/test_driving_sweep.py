@@ -7,9 +7,16 @@ import csv
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
-from analysis.sweeps.driving import DRIVING_CSV_COLUMNS, DrivingSweepConfig, run_driving_point
+from analysis.sweeps.driving import (
+    DRIVING_CSV_COLUMNS,
+    NEVER_QUERY,
+    DrivingSweepConfig,
+    run_driving_point,
+    write_driving_csv,
+)
 from tests.devmodel import export_development_network
 
 
@@ -74,3 +81,21 @@ def test_cli_writes_the_csv(dev_model_dir, tmp_path):
         rows = list(csv.DictReader(handle))
     assert tuple(rows[0]) == DRIVING_CSV_COLUMNS
     assert [r["method"] for r in rows] == ["evoi", "uncertainty", "random"]
+    assert all(r["paired_gain"] == "" for r in rows)  # no never-query point in this grid
+
+
+def test_paired_gains_are_episode_by_episode_differences_to_the_never_query_point(dev_model_dir, tmp_path):
+    points = [run_driving_point(config(dev_model_dir, episodes=3), m, p) for m, p in (("random", 1.0), NEVER_QUERY)]
+    asking, never = points
+    gains = [a.score - b.score for a, b in zip(asking.episodes, never.episodes, strict=True)]
+    gain, se = asking.paired_gain(never)
+    assert gain == pytest.approx(asking.point.mean_score - never.point.mean_score)
+    assert se == pytest.approx(np.std(gains, ddof=1) / np.sqrt(3))
+    assert never.paired_gain(never) == (0.0, 0.0)
+    out = tmp_path / "driving.csv"
+    write_driving_csv(points, out)
+    with out.open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert float(rows[0]["paired_gain"]) == pytest.approx(gain, abs=1e-4)
+    assert float(rows[0]["se_paired_gain"]) == pytest.approx(se, abs=1e-4)
+    assert float(rows[1]["paired_gain"]) == 0.0
