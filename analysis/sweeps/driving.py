@@ -6,6 +6,11 @@ task separately (not in the library) and its traffic from ``SeedSequence([seed, 
 methods and parameters (common random numbers). The simulated expert answers with a Boltzmann model
 (beta 10) of the network conditioned on the true task. The score of an episode is its return under the true
 task (the env's reward, in [0, 1] per step, summed over the 40 steps).
+
+``expert="bot"`` simulates the study's participants instead, as ``interject bots`` does against a server
+(:mod:`analysis.bots`): the true task is a drawn persona's stated-preference task, and each answer is a
+Boltzmann choice by that task over where the two options' one-second previews leave the car. Calibrating a
+study protocol this way matches the query counts a simulated study will see.
 """
 
 from __future__ import annotations
@@ -14,15 +19,26 @@ import csv
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
+from analysis.bots.choice import Outcome, left_probability
+from analysis.bots.persona import draw_persona
 from analysis.metrics import repetitive_steps
 from analysis.pareto import SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
-from backend.envs.tasks import DrivingTask, TaskPrior, encode_tasks, sample_task, sample_tasks
+from backend.envs.tasks import (
+    DrivingTask,
+    StatedPreferences,
+    TaskPrior,
+    encode_tasks,
+    sample_task,
+    sample_tasks,
+    task_from_preferences,
+)
 from backend.querying import BoltzmannHuman, RepeatRule, make_discrete_strategy
 from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior
 from models.mlp import BoundLibrary, TaskConditionedMLP
@@ -60,6 +76,8 @@ class DrivingSweepConfig:
     :param beta: precision of the robot's model and of the simulated expert.
     :param duration: episode length [s] (the paper's 40).
     :param model_dir: the shipped network's folder.
+    :param expert: ``"q"``, the paper's Boltzmann expert on the true task's Q over prior tasks; ``"bot"``, the
+        study's simulated participants (module docstring).
     """
 
     episodes: int = 50
@@ -70,6 +88,7 @@ class DrivingSweepConfig:
     duration: int = 40
     repeat_rule: RepeatRule = RepeatRule.EXCLUDE
     model_dir: Path = PRETRAINED_DIR
+    expert: Literal["q", "bot"] = "q"
 
 
 @dataclass(frozen=True)
@@ -104,6 +123,22 @@ def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.ra
     return tuple(np.random.default_rng(s) for s in streams)  # type: ignore[return-value]
 
 
+def persona_task(rng: np.random.Generator, prior: TaskPrior) -> DrivingTask:
+    """The stated-preference task of a persona drawn as ``interject bots`` draws them."""
+    persona = draw_persona(rng)
+    preferences = StatedPreferences(
+        preferred_lane=persona.preferred_lane, preferred_speed=persona.preferred_speed_m_s, priority=persona.priority
+    )
+    return task_from_preferences(preferences, prior)
+
+
+def preview_outcome(env: InterjectHighwayEnv, action: int) -> Outcome:
+    """Where ``action``'s one-second preview leaves the car, as a query shows it (the env is left unchanged)."""
+    preview = env.preview(action)
+    last = preview.substeps[-1]
+    return Outcome(lane=last.lane, speed_m_s=last.speed, crashed=preview.crashed)
+
+
 def run_driving_episode(
     config: DrivingSweepConfig,
     network: TaskConditionedMLP,
@@ -114,7 +149,7 @@ def run_driving_episode(
     """One episode: the expert knows the true task; the agent acts and asks until a crash or the time limit."""
     task_rng, expert_rng, strategy_rng = episode_streams(config.seed, episode)
     prior = _prior(config.model_dir)
-    true_task = sample_task(task_rng, prior)
+    true_task = persona_task(task_rng, prior) if config.expert == "bot" else sample_task(task_rng, prior)
     traffic_seed = int(task_rng.integers(2**31))
     expert = BoltzmannHuman(config.beta)
     true_features = network.task_features(true_task.encode(prior)[None])
@@ -122,6 +157,13 @@ def run_driving_episode(
     agent.reset()
     score, crashed, steps = 0.0, False, 0
     asked: list[tuple[int, int, int]] = []
+
+    def first_is_chosen(first: int, second: int, q_true: np.ndarray) -> bool:
+        if config.expert == "bot":
+            left, right = preview_outcome(env, first), preview_outcome(env, second)
+            return bool(expert_rng.random() < left_probability(left, right, true_task, config.beta))
+        return expert.prefers_first(q_true[first], q_true[second], expert_rng)
+
     while True:
         agent.observe(obs)
         q_true = network.q_from_features(network.observation_part(obs), true_features)[0]
@@ -129,7 +171,7 @@ def run_driving_episode(
         while decision.is_query:
             first, second = decision.pair
             asked.append((steps, first, second))
-            chosen = 0 if expert.prefers_first(q_true[first], q_true[second], expert_rng) else 1
+            chosen = 0 if first_is_chosen(first, second, q_true) else 1
             agent.learn(decision, chosen)
             decision = agent.decide(strategy_rng)
         obs, reward, terminated, truncated, info = env.step(int(decision.action))

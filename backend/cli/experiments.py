@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -24,6 +25,22 @@ SweepGrids = Annotated[
 ]
 LibrarySeed = Annotated[int, typer.Option(help="Seed of the library's tasks or goals.")]
 ExpertBeta = Annotated[float, typer.Option(help="Precision of the robot's model and of the expert.")]
+
+
+class ExpertKind(StrEnum):
+    """The simulated expert of a driving sweep or calibration (:class:`analysis.sweeps.driving.DrivingSweepConfig`)."""
+
+    q = "q"
+    bot = "bot"
+
+
+DrivingExpert = Annotated[
+    ExpertKind,
+    typer.Option(
+        help="Simulated expert: q (the paper's Boltzmann on the true task's Q, prior tasks) or bot "
+        "(interject bots' personas answering by the previews' outcomes).",
+    ),
+]
 Workers = Annotated[int, typer.Option(help="Worker processes (0 = one per core).")]
 
 
@@ -70,6 +87,7 @@ def sweep_driving(
     duration: Annotated[int, typer.Option(help="Episode length [s].")] = 40,
     grid: SweepGrids = None,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
+    expert: DrivingExpert = ExpertKind.q,
     workers: Workers = 0,
 ) -> None:
     """The paper's driving simulation: EVOI, Uncertainty and Random with a simulated Boltzmann expert."""
@@ -84,6 +102,7 @@ def sweep_driving(
         beta=beta,
         duration=duration,
         model_dir=model_dir or PRETRAINED_DIR,
+        expert=expert.value,  # type: ignore[arg-type]
     )
     grids = {**PAPER_DRIVING_GRIDS, **parse_grids(grid or [])}
     run_driving_sweep(config, grids, out=out, plot=plot, workers=workers)
@@ -253,6 +272,7 @@ def calibrate(
     ] = 0,
     seed: Annotated[int, typer.Option(help="Seed of the simulated participants and traffic.")] = 0,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
+    expert: DrivingExpert = ExpertKind.bot,
     dry_run: Annotated[bool, typer.Option(help="Print the parameters without writing the file.")] = False,
     workers: Annotated[int, typer.Option(help="Worker processes, one condition each (0 = one per core).")] = 0,
 ) -> None:
@@ -272,6 +292,7 @@ def calibrate(
         seed=seed,
         duration=int(loaded.protocol.episodes.duration_s),
         model_dir=model_dir or PRETRAINED_DIR,
+        expert=expert.value,  # type: ignore[arg-type]
     )
     text = loaded.text
     every = loaded.protocol.conditions

@@ -96,7 +96,18 @@ def test_calibrate_command_can_calibrate_one_condition_and_names_unknown_ones(tm
     protocol = tmp_path / "demo.yaml"
     protocol.write_text(source.read_text().replace("duration_s: 20", "duration_s: 3"))
     command = [sys.executable, "-m", "backend.cli", "calibrate", "--protocol", str(protocol), "--target-queries", "1"]
-    command += ["--episodes", "1", "--iterations", "2", "--hypotheses", "6", "--model-dir", str(model_dir)]
+    command += [
+        "--episodes",
+        "1",
+        "--iterations",
+        "2",
+        "--hypotheses",
+        "6",
+        "--model-dir",
+        str(model_dir),
+        "--expert",
+        "q",
+    ]
     before = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}
     subprocess.run([*command, "--condition", "random"], check=True, capture_output=True)
     after = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}

@@ -99,3 +99,49 @@ def test_paired_gains_are_episode_by_episode_differences_to_the_never_query_poin
     assert float(rows[0]["paired_gain"]) == pytest.approx(gain, abs=1e-4)
     assert float(rows[0]["se_paired_gain"]) == pytest.approx(se, abs=1e-4)
     assert float(rows[1]["paired_gain"]) == 0.0
+
+
+def test_bot_expert_draws_persona_tasks_and_answers_by_the_previews_outcomes(dev_model_dir):
+    from analysis.bots.choice import outcome_utility
+    from analysis.bots.persona import draw_persona
+    from analysis.sweeps.driving import (
+        episode_streams,
+        library_tasks,
+        persona_task,
+        preview_outcome,
+        run_driving_episode,
+    )
+    from backend.agent import OnlineAgent
+    from backend.envs.highway import InterjectHighwayEnv
+    from backend.envs.tasks import encode_tasks
+    from backend.querying import make_discrete_strategy
+    from models.driving.artifact import load_network, load_task_prior
+    from models.mlp import BoundLibrary
+
+    prior = load_task_prior(dev_model_dir)
+    assert persona_task(np.random.default_rng(5), prior) == draw_persona(np.random.default_rng(5)).task
+
+    cfg = config(dev_model_dir, expert="bot", beta=1e6)  # a near-deterministic bot
+    network = load_network(dev_model_dir)
+    env = InterjectHighwayEnv(config={"duration": cfg.duration, "task_prior": prior.name}, fast=True, conditioned=True)
+    agent = OnlineAgent(
+        BoundLibrary(network, encode_tasks(library_tasks(cfg), prior)), make_discrete_strategy("random", 1.0), cfg.beta
+    )
+    true_task = persona_task(episode_streams(cfg.seed, 0)[0], prior)
+    answers = []
+    learn = agent.learn
+
+    def recording_learn(decision, chosen):
+        before = env.snapshot().state["time"]
+        first, second = (preview_outcome(env, int(a)) for a in decision.pair)
+        assert env.snapshot().state["time"] == before  # previews leave the env where it was
+        answers.append((outcome_utility(first, true_task) - outcome_utility(second, true_task), chosen))
+        learn(decision, chosen)
+
+    agent.learn = recording_learn
+    run_driving_episode(cfg, network, agent, env, 0)
+    assert any(abs(gap) > 1e-3 for gap, _ in answers)  # some questions have a clear answer
+    for utility_gap, chosen in answers:
+        if abs(utility_gap) > 1e-3:
+            assert chosen == (0 if utility_gap > 0 else 1)
+    assert run_driving_point(cfg, "random", 1.0) == run_driving_point(cfg, "random", 1.0)
