@@ -20,8 +20,9 @@ lane. The sum is mapped linearly from [sum of negative weights, sum of positive 
 0 off-road. The acceleration-change part is the intended change-of-command term: the previous command is
 remembered (the original prototype never updated it, so it charged every FASTER/SLOWER).
 
-``fast=True`` installs :class:`~backend.envs.fastroad.FastRoad`, whose updates equal stock highway-env's bit
-for bit; ``fast=False`` keeps the stock ``Road``. Frames of all 15 sub-steps of a step are captured when
+``fast=True`` installs :class:`~backend.envs.fastroad.FastRoad` and lets the vehicles clip scalars with
+:mod:`~backend.envs.scalarclip`; both equal stock highway-env bit for bit. ``fast=False`` keeps the stock
+``Road`` and ``np.clip``. Frames of all 15 sub-steps of a step are captured when
 ``capture_frames=True`` (with ``render_mode="rgb_array"``); :meth:`~InterjectHighwayEnv.snapshot`,
 :meth:`~InterjectHighwayEnv.restore` and :meth:`~InterjectHighwayEnv.preview` serve query previews, and
 :func:`replay` rebuilds an episode from (seed, actions).
@@ -42,7 +43,7 @@ from highway_env.envs.common.graphics import EnvViewer
 from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.road import Road, RoadNetwork
 
-from backend.envs import lanegraphics
+from backend.envs import lanegraphics, scalarclip
 from backend.envs.errors import EnvError, SnapshotError
 from backend.envs.fastroad import FastRoad
 from backend.envs.frames import ensure_offscreen_video, grab_frame
@@ -58,6 +59,7 @@ from backend.envs.tasks import (
 )
 
 lanegraphics.install()  # exact: the same pixels as stock highway-env, drawn faster
+scalarclip.install()  # exact: the same numbers as stock np.clip, without numpy's dispatch for scalars
 
 ENV_ID = "interject/Highway-v0"
 CONDITIONED_ENV_ID = "interject/HighwayConditioned-v0"
@@ -134,8 +136,9 @@ class InterjectHighwayEnv(HighwayEnv):
     :param config: overrides of :data:`PAPER_CONFIG` (highway-env keys, e.g. ``screen_width``).
     :param render_mode: ``"rgb_array"`` for off-screen frames (needs ``SDL_VIDEODRIVER=offscreen``, which is
         set if unset), or None.
-    :param fast: install the exact :class:`~backend.envs.fastroad.FastRoad` and draw frames with the exact
-        fast lane markings of :mod:`~backend.envs.lanegraphics` (else the stock ``Road`` and stock drawing).
+    :param fast: install the exact :class:`~backend.envs.fastroad.FastRoad`, clip scalars with the exact
+        :mod:`~backend.envs.scalarclip` and draw frames with the exact fast lane markings of
+        :mod:`~backend.envs.lanegraphics` (else the stock ``Road``, ``np.clip`` and drawing).
     :param task: the task of every episode; None draws one from the prior at every reset. A
         ``reset(options={"task": ...})`` overrides either for that episode.
     :param capture_frames: keep the frames of all sub-steps of the last step in :attr:`frames`.
@@ -193,7 +196,8 @@ class InterjectHighwayEnv(HighwayEnv):
         options = dict(options or {})
         self._pending_task = self._as_task(options.pop("task")) if "task" in options else None
         self._reseeded = seed is not None or self._task_rng is None
-        obs, info = super().reset(seed=seed, options=options or None)
+        with nullcontext() if self.fast else scalarclip.stock_clip():
+            obs, info = super().reset(seed=seed, options=options or None)
         info["task"] = self.task
         return self._observation(obs), info
 
@@ -240,7 +244,8 @@ class InterjectHighwayEnv(HighwayEnv):
         self.frames, self.substeps, self.traffic = [], [], []
         self._step_context = (_command(action), self.vehicle.target_lane_index)
         try:
-            obs, reward, terminated, truncated, info = super().step(action)
+            with nullcontext() if self.fast else scalarclip.stock_clip():
+                obs, reward, terminated, truncated, info = super().step(action)
             self._after_substep()
         finally:
             self.previous_command = self._step_context[0]
