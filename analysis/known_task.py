@@ -21,7 +21,7 @@ import pandas as pd
 import typer
 
 from analysis.data import StudyData, load_study
-from analysis.metrics import stated_preferences, stated_task, study_episodes
+from analysis.metrics import stated_preferences, stated_task, study_episodes, study_prior
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DrivingTask
@@ -49,11 +49,16 @@ def known_task_metrics(data: StudyData, model_dir: Path = PRETRAINED_DIR, worker
     ran_with = set(data["episodes"]["model_sha256"].dropna())
     if ran_with and ran_with != {sha}:
         raise KnownTaskError(f"the study ran with network {sorted(ran_with)}, not {sha} from {model_dir}")
+    prior = study_prior(data)
+    if prior != load_task_prior(model_dir):
+        raise KnownTaskError(
+            f"the study's task prior is {prior.name!r}, the network's {load_task_prior(model_dir).name!r}"
+        )
     episodes = study_episodes(data).merge(data["episodes"][["id", "seed"]], left_on="episode_id", right_on="id")
     preferences = stated_preferences(data).set_index("participant")
     people, jobs = [], []
     for participant, group in episodes.groupby("participant", sort=True):
-        task = stated_task(preferences.loc[participant]) if participant in preferences.index else None
+        task = stated_task(preferences.loc[participant], prior) if participant in preferences.index else None
         if task is None:
             continue
         scenarios = sorted(set(zip(group["seed"].astype(int), group["duration_s"].astype(float), strict=True)))

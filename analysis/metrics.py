@@ -16,8 +16,9 @@ Every measure uses the participant's non-practice, completed episodes of that co
   the sum over its executed policy steps (``step_features``) of
   ``task_reward(features, task_from_preferences(stated))``, the reward the env pays, normalized to [0, 1] per
   step as the env's configuration does (``normalize_reward``), had its task been the stated one
-  (:func:`backend.envs.tasks.task_from_preferences`); only participants whose pre-survey states a lane, a speed
-  and a priority, and only episodes with stored step features (studies run before the table existed have none).
+  (:func:`backend.envs.tasks.task_from_preferences`) under the task prior of the study's network
+  (:func:`study_prior`); only participants whose pre-survey states a lane, a speed and a priority, and only
+  episodes with stored step features (studies run before the table existed have none).
 
 Result: a long DataFrame with columns ``participant, condition, metric, value, synthetic, protocol_sha256``;
 ``synthetic`` marks simulated participants (``interject bots``), so they are never mistaken for people.
@@ -33,8 +34,10 @@ from pydantic import ValidationError
 
 from analysis.data import StudyData
 from backend.envs.highway import RewardFeatures, task_reward
-from backend.envs.tasks import DrivingTask, StatedPreferences, task_from_preferences
+from backend.envs.tasks import DrivingTask, StatedPreferences, TaskPrior, task_from_preferences, task_prior
 
+#: the prior of every network shipped before episodes recorded theirs (database revision 0006)
+PRIOR_BEFORE_RECORDING = "v1"
 LIKERT_ITEMS = ("important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well")
 METRIC_COLUMNS = ("participant", "condition", "metric", "value", "synthetic", "protocol_sha256")
 
@@ -102,7 +105,7 @@ def _per_episode(data: StudyData, episodes: pd.DataFrame) -> pd.DataFrame:
     shown = queries.groupby("episode_id").size()
     decisions = data["decisions"]
     asked = decisions[decisions["kind"] == "query"]
-    repetitive = asked.groupby("episode_id").apply(repetitive_count, include_groups=False)
+    repetitive = pd.Series({key: repetitive_count(group) for key, group in asked.groupby("episode_id")}, dtype=float)
     frames = data["ego_frames"]
     crashed = frames.groupby("episode_id")["crashed"].any()
     ids = episodes["episode_id"]
@@ -159,8 +162,26 @@ def _adherence_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, 
     return rows
 
 
-def stated_task(stated: pd.Series) -> DrivingTask | None:
-    """The task of a :func:`stated_preferences` row, or None if the answers are missing or out of range."""
+class MixedPriorsError(ValueError):
+    """The study's episodes ran with networks trained on different task priors."""
+
+
+def study_prior(data: StudyData) -> TaskPrior:
+    """The task prior of the network the study's episodes ran with (``episodes.task_prior``).
+
+    Stated preferences map to different tasks under different priors (the weights sit at fixed points of the
+    prior's ranges), so the analysis must use the network's. Episodes stored before the column existed, or
+    exported before it, ran with the first shipped network, whose prior is :data:`PRIOR_BEFORE_RECORDING`.
+    """
+    episodes = data["episodes"]
+    recorded = set(episodes["task_prior"].dropna()) if "task_prior" in episodes else set()
+    if len(recorded) > 1:
+        raise MixedPriorsError(f"the study's episodes ran with networks of task priors {sorted(recorded)}")
+    return task_prior(recorded.pop() if recorded else PRIOR_BEFORE_RECORDING)
+
+
+def stated_task(stated: pd.Series, prior: TaskPrior) -> DrivingTask | None:
+    """The task of a :func:`stated_preferences` row under ``prior``, or None if answers are missing or out of range."""
     try:
         preferences = StatedPreferences(
             preferred_lane=int(stated["preferred_lane"]),
@@ -169,7 +190,7 @@ def stated_task(stated: pd.Series) -> DrivingTask | None:
         )
     except (TypeError, ValueError, ValidationError):  # NaN (unanswered) fails int(); pydantic checks the rest
         return None
-    return task_from_preferences(preferences)
+    return task_from_preferences(preferences, prior)
 
 
 def reward_features(steps: pd.DataFrame) -> list[RewardFeatures]:
@@ -197,8 +218,9 @@ def episode_return(steps: pd.DataFrame, task: DrivingTask) -> float:
 
 def _return_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
     rows = []
+    prior = study_prior(data)
     for participant, condition, stated, group in _with_stated_preferences(data, episodes, "step_features"):
-        task = stated_task(stated)
+        task = stated_task(stated, prior)
         if task is None:
             continue
         returns = [episode_return(episode, task) for _, episode in group.groupby("episode_id", sort=True)]

@@ -2,8 +2,8 @@
 # A three-minute demonstration of the whole participant path: one 20 s drive per condition, the
 # block survey after each, a short final survey. Anyone with the link can enter (anonymous entry).
 #
-# Method parameters: calibrated for the shipped driving model (90k steps) to ask about 4 questions per
-# 20 s drive each, with `interject calibrate --protocol study_protocols/demo.yaml --target-queries 4`
+# Method parameters: calibrated for the shipped driving model (task prior v2, 100k steps) to ask about 4
+# questions per 20 s drive each, with `interject calibrate --protocol study_protocols/demo.yaml --target-queries 4`
 # (analysis/results/driving/README.md). Recalibrate whenever the model changes.
 schema_version: 1
 slug: demo
@@ -12,9 +12,9 @@ description: One short episode per condition (about 3 minutes in all), for tryin
 environment: highway
 
 conditions:
-  - {id: ours, method: evoi, c: 0.00336778, beta: 10, repeat_rule: exclude}
-  - {id: uncertainty, method: uncertainty, threshold: 0.0417921, beta: 10, repeat_rule: exclude}
-  - {id: random, method: random, p: 0.175781, beta: 10, repeat_rule: exclude}
+  - {id: ours, method: evoi, c: 0.0143301, beta: 10, repeat_rule: exclude}
+  - {id: uncertainty, method: uncertainty, threshold: 0.0964662, beta: 10, repeat_rule: exclude}
+  - {id: random, method: random, p: 0.1875, beta: 10, repeat_rule: exclude}
 
 episodes:
   per_condition: 1

@@ -4,10 +4,11 @@
 # on the five 7-point Likert items. Check it with `interject protocol validate FILE`.
 #
 # The paper's method parameters (Ours c = 0.05, Uncertainty 46, Random p = 0.2, beta 10) are on its Q
-# scale; the ones below are calibrated for the shipped driving model (90k steps) so that every method asks
-# about 8 questions per 40 s drive, as in the paper's Table I, with
+# scale; the ones below are calibrated for the shipped driving model (task prior v2, 100k steps) so that
+# every method asks about 8 questions per 40 s drive, as in the paper's Table I, with
 #   interject calibrate --protocol study_protocols/paper_driving_study.yaml --target-queries 8
-# (then --condition uncertainty, see analysis/results/driving/README.md). Recalibrate when the model changes.
+# (simulated participants as `interject bots` answers: see analysis/results/driving/README.md).
+# Recalibrate when the model changes.
 schema_version: 1
 slug: paper-driving-study
 title: Teaching a self-driving car your preferences
@@ -19,17 +20,17 @@ environment: highway
 conditions:
   - id: ours
     method: evoi
-    c: 0.00191095      # EVOI threshold (units of Q): 8.7 simulated queries per drive
+    c: 0.00523299      # EVOI threshold (units of Q): 7.6 simulated queries per drive
     beta: 10            # precision of the robot's Boltzmann model of the person (Eq. 1)
     repeat_rule: exclude
   - id: uncertainty
     method: uncertainty
-    threshold: 0.0406794  # posterior variance of Q(s, a*) (units of Q^2): 8.7 queries per drive
+    threshold: 0.0805842  # posterior variance of Q(s, a*) (units of Q^2): 8.1 queries per drive
     beta: 10
     repeat_rule: exclude
   - id: random
     method: random
-    p: 0.199219        # query probability per 1 Hz decision: 8.0 queries per drive
+    p: 0.1875          # query probability per 1 Hz decision: 7.3 queries per drive
     beta: 10
     repeat_rule: exclude
 

@@ -168,7 +168,7 @@ PRIORS: dict[str, TaskPrior] = {
     "v2": TaskPrior(name="v2", ranges=V2_RANGES),
 }
 
-DEFAULT_PRIOR = PRIORS["v1"]
+DEFAULT_PRIOR = PRIORS["v2"]
 """The prior of the shipped driving model (``models/pretrained/driving``; a test checks its manifest)."""
 
 

@@ -10,6 +10,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from backend.envs.highway import RewardFeatures
+from backend.envs.tasks import DEFAULT_PRIOR
 from backend.server.db import models as m
 from backend.server.db.base import Base
 
@@ -44,8 +45,12 @@ class ParticipantSpec:
 METHODS = {"ours": "evoi", "uncertainty": "uncertainty", "random": "random"}
 
 
-def build_database(path: Path, participants: list[ParticipantSpec], slug: str = "study") -> str:
-    """Create a SQLite database at ``path`` holding one study with ``participants``; returns its URL."""
+def build_database(
+    path: Path, participants: list[ParticipantSpec], slug: str = "study", task_prior: str | None = DEFAULT_PRIOR.name
+) -> str:
+    """Create a SQLite database at ``path`` holding one study with ``participants``; returns its URL.
+
+    Every episode records ``task_prior`` as its network's (None: a database from before revision 0006)."""
     url = f"sqlite:///{path}"
     engine = sa.create_engine(url)
     Base.metadata.create_all(engine)
@@ -127,6 +132,7 @@ def build_database(path: Path, participants: list[ParticipantSpec], slug: str = 
                     seed=k,
                     duration_s=1.0,
                     status=m.EpisodeStatus(episode.status),
+                    task_prior=task_prior,
                 )
                 session.add(row)
                 session.flush()

@@ -8,7 +8,7 @@ import sqlalchemy as sa
 
 from analysis.data import load_study
 from analysis.known_task import KnownTaskError, drive_known_task, known_task_metrics
-from analysis.metrics import stated_preferences, stated_task
+from analysis.metrics import stated_preferences, stated_task, study_prior
 from tests.analysis.factories import EpisodeSpec, ParticipantSpec, build_database
 from tests.devmodel import export_development_network
 
@@ -37,7 +37,7 @@ def test_each_participant_gets_the_metric_of_their_priority_from_their_own_drive
     preferences = stated_preferences(data).set_index("participant")
     seeds = sorted(set(data["episodes"]["seed"]))  # each distinct scenario once
     for participant in ("speedy", "laner"):
-        task = stated_task(preferences.loc[participant])
+        task = stated_task(preferences.loc[participant], study_prior(data))
         drives = [drive_known_task((model_dir, task, int(seed), 1.0)) for seed in seeds]
         speeds = np.concatenate([d[0] for d in drives])
         lanes = np.concatenate([d[1] for d in drives])

@@ -11,8 +11,15 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from analysis.data import StudyDataError, load_study
-from analysis.metrics import participant_metrics, repetitive_count, repetitive_steps
+from analysis.metrics import (
+    MixedPriorsError,
+    participant_metrics,
+    repetitive_count,
+    repetitive_steps,
+    study_prior,
+)
 from backend.envs.highway import RewardFeatures
+from backend.envs.tasks import PRIORS
 from backend.server.db.base import utcnow
 from backend.server.db.models import Study
 from backend.server.export import export_bundle
@@ -103,7 +110,8 @@ def lane_person() -> ParticipantSpec:
 
 @pytest.fixture
 def metrics(tmp_path) -> pd.DataFrame:
-    url = build_database(tmp_path / "study.sqlite3", [speed_person(), lane_person()])
+    """The study run with a network of task prior v1 (the hand-scored returns below use v1's weights)."""
+    url = build_database(tmp_path / "study.sqlite3", [speed_person(), lane_person()], task_prior="v1")
     return participant_metrics(load_study(url))
 
 
@@ -164,6 +172,26 @@ def test_return_under_the_stated_preferences(metrics):
     # lane person (lane 1, 28 m/s): two lanes off (0.3 / 3), at speed (0.2), 60 m ahead (0), a command change
     # (-0.1): 0.2 -> (0.2 + 2.2) / 2.7
     assert value(metrics, "p-lane", "ours", "return_stated") == pytest.approx(2.4 / 2.7)
+
+
+def test_stated_preferences_are_scored_under_the_prior_the_study_ran_with(tmp_path):
+    def lane_return(task_prior: str | None) -> float:
+        url = build_database(tmp_path / f"{task_prior}.sqlite3", [lane_person()], task_prior=task_prior)
+        return value(participant_metrics(load_study(url)), "p-lane", "ours", "return_stated")
+
+    # v2's lane priority: lane weight 1, speed weight 0.325; the same step as above (two lanes off, at speed,
+    # a command change) is 1 / 3 + 0.325 - 0.1 on [-2.2, 1.325]
+    assert lane_return("v2") == pytest.approx((1 / 3 + 0.325 - 0.1 + 2.2) / 3.525)
+    assert lane_return(None) == lane_return("v1") == pytest.approx(2.4 / 2.7)  # before episodes recorded it
+    assert study_prior(load_study(build_database(tmp_path / "old.sqlite3", [], task_prior=None))) is PRIORS["v1"]
+
+
+def test_a_study_over_networks_of_different_priors_is_refused(tmp_path):
+    url = build_database(tmp_path / "mixed.sqlite3", [speed_person(), lane_person()], task_prior="v2")
+    with sa.create_engine(url).begin() as connection:
+        connection.execute(sa.text("UPDATE episodes SET task_prior = 'v1' WHERE id = (SELECT MIN(id) FROM episodes)"))
+    with pytest.raises(MixedPriorsError, match=r"v1.*v2"):
+        participant_metrics(load_study(url))
 
 
 def test_the_export_gives_the_metrics_the_database_does(tmp_path):

@@ -168,8 +168,11 @@ def test_tasks_from_the_prior_follow_the_seed_and_leave_the_traffic_alone() -> N
 
 
 def test_the_configured_prior_draws_and_encodes_the_tasks() -> None:
+    narrow = InterjectHighwayEnv(config={"task_prior": "v1"}, conditioned=True)
+    narrow.reset(seed=0)
+    assert narrow.prior is PRIORS["v1"] and PRIORS["v1"].contains(narrow.task)
     wide = InterjectHighwayEnv(config={"task_prior": "v2"}, conditioned=True)
-    assert wide.prior is PRIORS["v2"] and InterjectHighwayEnv().prior is PRIORS["v1"]
+    assert wide.prior is PRIORS["v2"] and InterjectHighwayEnv().prior is PRIORS["v2"]
     weights = []
     for seed in range(40):
         obs, _ = wide.reset(seed=seed)

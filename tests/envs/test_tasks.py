@@ -10,6 +10,7 @@ from pydantic import ValidationError
 
 from backend.envs.errors import TaskError
 from backend.envs.tasks import (
+    DEFAULT_PRIOR,
     ENCODING_SIZE,
     LANES_COUNT,
     PRIORS,
@@ -28,7 +29,7 @@ from backend.envs.tasks import (
     task_prior,
 )
 
-PRIOR_RANGES = V1_RANGES  # the default prior's (DEFAULT_PRIOR is v1 while the shipped model is)
+PRIOR_RANGES = V2_RANGES  # the default prior's (DEFAULT_PRIOR is v2 while the shipped model is)
 
 
 def test_field_bounds_repeat_the_widest_prior_ranges() -> None:
@@ -66,8 +67,10 @@ def test_encoding_layout() -> None:
         accel_change_penalty=0.2,
         following_distance=30.0,
     )
-    expected = [0, 0, 1, 0, 0.5, 0.0, 1.0, 0.5, 0.25, 1.0, 0.5]
-    np.testing.assert_allclose(task.encode(), expected, atol=1e-7)
+    expected_v1 = [0, 0, 1, 0, 0.5, 0.0, 1.0, 0.5, 0.25, 1.0, 0.5]
+    np.testing.assert_allclose(task.encode(PRIORS["v1"]), expected_v1, atol=1e-7)
+    expected_v2 = [0, 0, 1, 0, 0.15, 0.0, 1.0, 0.2 / 0.9, 0.25, 1.0, 0.5]
+    np.testing.assert_allclose(task.encode(), expected_v2, atol=1e-7)  # the default prior, v2
     assert task.encode().dtype == np.float32
     assert encode_tasks([task, default_task()]).shape == (2, ENCODING_SIZE)
     assert encode_tasks([]).shape == (0, ENCODING_SIZE)
@@ -98,9 +101,17 @@ def test_out_of_range_tasks_and_encodings_are_rejected() -> None:
         sample_tasks(np.random.default_rng(0), -1)
 
 
-@pytest.mark.parametrize(("priority", "lane_weight", "speed_weight"), [("lane", 0.3, 0.2), ("speed", 0.075, 0.5)])
-def test_stated_preferences_map_by_the_documented_rule(priority: str, lane_weight: float, speed_weight: float) -> None:
-    task = task_from_preferences(StatedPreferences(preferred_lane=1, preferred_speed=27.5, priority=priority))
+@pytest.mark.parametrize(
+    ("prior", "priority", "lane_weight", "speed_weight"),
+    [("v1", "lane", 0.3, 0.2), ("v1", "speed", 0.075, 0.5), ("v2", "lane", 1.0, 0.325), ("v2", "speed", 0.25, 1.0)],
+)
+def test_stated_preferences_map_by_the_documented_rule(
+    prior: str, priority: str, lane_weight: float, speed_weight: float
+) -> None:
+    stated = StatedPreferences(preferred_lane=1, preferred_speed=27.5, priority=priority)
+    task = task_from_preferences(stated, PRIORS[prior])
+    if prior == DEFAULT_PRIOR.name:
+        assert task_from_preferences(stated) == task
     assert task == DrivingTask(
         preferred_lane=1,
         lane_weight=lane_weight,
@@ -113,11 +124,14 @@ def test_stated_preferences_map_by_the_documented_rule(priority: str, lane_weigh
     )
 
 
-def test_stated_priority_decides_which_term_dominates() -> None:
-    lane_first = task_from_preferences(StatedPreferences(preferred_lane=0, preferred_speed=20, priority="lane"))
-    speed_first = task_from_preferences(StatedPreferences(preferred_lane=0, preferred_speed=20, priority="speed"))
+@pytest.mark.parametrize("prior", ["v1", "v2"])
+def test_stated_priority_decides_which_term_dominates(prior: str) -> None:
+    lane_first, speed_first = (
+        task_from_preferences(StatedPreferences(preferred_lane=0, preferred_speed=20, priority=p), PRIORS[prior])
+        for p in ("lane", "speed")
+    )
     assert lane_first.lane_weight > lane_first.speed_weight * 1.4
-    assert speed_first.speed_weight > speed_first.lane_weight * 6
+    assert speed_first.speed_weight > speed_first.lane_weight * 3.5
     assert lane_first.lane_weight > speed_first.lane_weight
     assert speed_first.speed_weight > lane_first.speed_weight
 
@@ -165,7 +179,7 @@ def test_the_same_task_encodes_differently_under_each_prior() -> None:
     assert v1[4] == pytest.approx(0.1 / 0.3) and v2[4] == pytest.approx(0.1)
     assert v1[7] == pytest.approx(0.3 / 0.4) and v2[7] == pytest.approx(0.3 / 0.9)
     np.testing.assert_array_equal(np.delete(v1, [4, 7]), np.delete(v2, [4, 7]))
-    assert task.encode() == pytest.approx(v1)  # the default prior is v1
+    assert task.encode() == pytest.approx(v2)  # the default prior is v2
 
 
 def test_a_task_outside_the_prior_it_is_encoded_with_is_refused() -> None:

@@ -73,6 +73,33 @@ def test_0005_adds_step_features_to_a_database_with_data_and_comes_off_again(dat
         database.dispose()
 
 
+def test_0006_adds_the_episodes_task_prior_and_comes_off_again(database_url: str):
+    database = Database(database_url)
+    try:
+        with database.engine.begin() as connection:
+            command.upgrade(alembic_config(connection), "0005")
+            connection.execute(
+                text(
+                    "INSERT INTO studies (slug, title, protocol_text, protocol_sha256, is_open, created_at)"
+                    " VALUES ('s', 'S', 'slug: s', :sha, true, :now)"
+                ),
+                {"sha": "0" * 64, "now": utcnow()},
+            )
+        upgrade_database(database.engine)
+        columns = {column["name"]: column for column in inspect(database.engine).get_columns("episodes")}
+        assert columns["task_prior"]["nullable"]  # episodes from before it ran with the v1 network
+        if database.engine.dialect.name == "postgresql":
+            assert columns["task_prior"]["comment"]
+        with database.engine.begin() as connection:
+            command.downgrade(alembic_config(connection), "0005")
+        assert "task_prior" not in {column["name"] for column in inspect(database.engine).get_columns("episodes")}
+        with database.engine.connect() as connection:
+            assert connection.execute(text("SELECT slug FROM studies")).scalar_one() == "s"
+        upgrade_database(database.engine)
+    finally:
+        database.dispose()
+
+
 def test_sqlite_is_wal_with_foreign_keys(tmp_path: Path):
     database = Database(f"sqlite:///{tmp_path / 'nested' / 'x.sqlite3'}")
     try:

@@ -218,6 +218,9 @@ class Episode(Base):
     )
     hypotheses_count: Mapped[int | None] = mapped_column(Integer, comment="Number of task hypotheses N.")
     model_sha256: Mapped[str | None] = mapped_column(String(64), comment="sha256 of the Q-network weights used.")
+    task_prior: Mapped[str | None] = mapped_column(
+        String(16), comment="Task prior the Q-network was trained on (its manifest's); empty before revision 0006."
+    )
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="First start [UTC].")
     completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="End [UTC].")
 

@@ -145,6 +145,7 @@ class EpisodeRunner:
                 self.settings.episode_lease_s,
                 self.service.model_sha256,
                 self.settings.fast_road,
+                task_prior=self.service.task_prior,
             )
             try:
                 handle, resume = await self.service.pool.open(spec, history)

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 from backend.server.episodes.workers import WorkerPool
 from backend.server.settings import Settings
-from models.driving.artifact import read_manifest
+from models.driving.artifact import load_task_prior, read_manifest
 
 if TYPE_CHECKING:
     from backend.server.episodes.runner import EpisodeRunner
@@ -29,6 +29,7 @@ class EpisodeService:
         self.owner = f"{socket.gethostname()[:30]}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
         self.pool: WorkerPool | None = None
         self.model_sha256: str | None = None
+        self.task_prior: str | None = None
         self.running: dict[int, EpisodeRunner] = {}
         self.lock = asyncio.Lock()
 
@@ -36,6 +37,7 @@ class EpisodeService:
         """Read the model's manifest (a missing or corrupt artifact stops the server) and start the workers."""
         manifest = read_manifest(self.settings.model_dir)
         self.model_sha256 = manifest["sha256"]
+        self.task_prior = load_task_prior(self.settings.model_dir).name
         self.pool = WorkerPool(self.settings.model_dir, self.settings.episode_workers)
         self.pool.start()
 

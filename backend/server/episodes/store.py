@@ -98,13 +98,15 @@ def claim(
     lease_s: float,
     model_sha256: str,
     fast_road: bool,
+    *,
+    task_prior: str,
 ) -> tuple[EpisodeSpec, list[StoredDecision], int]:
     """Take the episode's lease and return its spec, its stored decisions and the attempt number.
 
     A lease held by another owner that has not expired refuses the claim (409 ``episode_busy``): one
     process runs an episode at a time (:func:`.lease.acquire`). The first claim stamps the hypothesis
-    library and model on the row; later claims must find the same model (a replay with other weights would
-    not be the same episode). A refused claim changes nothing.
+    library, the model and its task prior on the row; later claims must find the same model (a replay with
+    other weights would not be the same episode). A refused claim changes nothing.
     """
     with db.session(write=True) as session:
         claimed = lease.acquire(session, episode_id, owner, lease_s)
@@ -115,6 +117,7 @@ def claim(
             episode.hypotheses_seed = protocol.hypotheses.seed
             episode.hypotheses_count = protocol.hypotheses.count
             episode.model_sha256 = model_sha256
+            episode.task_prior = task_prior
             episode.started_at = now
         elif episode.model_sha256 != model_sha256:
             raise ConflictError(

@@ -31,12 +31,12 @@ def test_personas_are_seeded_within_the_survey_ranges_and_map_to_the_stated_task
 
 
 def test_the_utility_is_the_literal_reward_parts_the_outcome_determines():
-    task = LANE_BOT.task  # lane weight 0.3, speed weight 0.2, tolerance 7 m/s, desired 25 m/s
+    task = LANE_BOT.task  # prior v2: lane weight 1, speed weight 0.325, tolerance 7 m/s, desired 25 m/s
     outcome = Outcome(lane=3, speed_m_s=28.5, crashed=False)
-    expected = 0.3 * (1 - abs(3 - 1) / 3) + 0.2 * max(0.0, 1 - abs(28.5 - 25.0) / 7.0)
+    expected = 1.0 * (1 - abs(3 - 1) / 3) + 0.325 * max(0.0, 1 - abs(28.5 - 25.0) / 7.0)
     assert outcome_utility(outcome, task) == pytest.approx(expected, abs=1e-12)
     crashed = Outcome(lane=1, speed_m_s=25.0, crashed=True)
-    assert outcome_utility(crashed, task) == pytest.approx(-1 + 0.3 + 0.2, abs=1e-12)
+    assert outcome_utility(crashed, task) == pytest.approx(-1 + 1.0 + 0.325, abs=1e-12)
 
 
 def test_the_boltzmann_choice_follows_eq_1_and_the_stated_priority():

@@ -144,18 +144,18 @@ def test_export_loads_through_the_library_loader(trained, tmp_path, rng):
 
 def test_the_prior_is_recorded_kept_on_resume_and_named_in_the_manifest(trained, tmp_path):
     config, _ = trained
-    assert read_state(config.checkpoint_dir)["task_prior"] == "v1"
+    assert read_state(config.checkpoint_dir)["task_prior"] == "v2"  # the default prior
     assert (
-        read_manifest(export_checkpoint(config.checkpoint_dir, tmp_path / "v1").parent)["env_config"]["task_prior"]
-        == "v1"
+        read_manifest(export_checkpoint(config.checkpoint_dir, tmp_path / "v2").parent)["env_config"]["task_prior"]
+        == "v2"
     )
-    wide = dataclasses.replace(config, checkpoint_dir=tmp_path / "wide", total_steps=20, task_prior="v2")
-    train(wide)
-    assert read_state(wide.checkpoint_dir)["task_prior"] == "v2"
-    export_checkpoint(wide.checkpoint_dir, tmp_path / "v2")
-    assert load_task_prior(tmp_path / "v2") is PRIORS["v2"]
-    with pytest.raises(ValueError, match="trained on task prior 'v2', not 'v1'"):
-        train(dataclasses.replace(wide, total_steps=40, task_prior="v1", resume=True))
+    narrow = dataclasses.replace(config, checkpoint_dir=tmp_path / "narrow", total_steps=20, task_prior="v1")
+    train(narrow)
+    assert read_state(narrow.checkpoint_dir)["task_prior"] == "v1"
+    export_checkpoint(narrow.checkpoint_dir, tmp_path / "v1")
+    assert load_task_prior(tmp_path / "v1") is PRIORS["v1"]
+    with pytest.raises(ValueError, match="trained on task prior 'v1', not 'v2'"):
+        train(dataclasses.replace(narrow, total_steps=40, task_prior="v2", resume=True))
 
 
 def test_tampered_weights_are_refused(trained, tmp_path):

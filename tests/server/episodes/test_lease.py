@@ -31,7 +31,7 @@ with warnings.catch_warnings():
 
 
 def _claim(db: Database, episode_id: int, owner: str, lease_s: float = 30.0) -> int:
-    return store.claim(db, ProtocolCache(), episode_id, owner, lease_s, MODEL, True)[2]
+    return store.claim(db, ProtocolCache(), episode_id, owner, lease_s, MODEL, True, task_prior="v2")[2]
 
 
 def _row(db: Database, episode_id: int) -> Episode:

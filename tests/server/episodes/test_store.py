@@ -14,7 +14,7 @@ import pytest
 from fastapi import FastAPI
 from sqlalchemy import func, select
 
-from backend.server.db.models import EgoFrame, StepFeatures
+from backend.server.db.models import EgoFrame, Episode, StepFeatures
 from backend.server.episodes import store
 from backend.server.episodes.lease import LeaseLostError
 from backend.server.episodes.sim import EpisodeSim
@@ -30,7 +30,7 @@ with warnings.catch_warnings():
 
 def test_one_step_features_row_per_step_as_the_env_reported_also_after_a_resume(app: FastAPI, episode_id: int):
     db = app.state.interject.db
-    spec, _, _ = store.claim(db, ProtocolCache(), episode_id, "a", 30.0, MODEL, True)
+    spec, _, _ = store.claim(db, ProtocolCache(), episode_id, "a", 30.0, MODEL, True, task_prior="v2")
     spec = dataclasses.replace(spec, render=False)
     network = development_network()
     _, history, steps = drive_offline(spec, network)
@@ -58,3 +58,12 @@ def test_one_step_features_row_per_step_as_the_env_reported_also_after_a_resume(
         out.features for out in steps
     ]
     assert frames == STEP_FRAMES * len(steps)
+
+
+def test_the_first_claim_stamps_the_model_and_the_task_prior_it_was_trained_on(app: FastAPI, episode_id: int):
+    db = app.state.interject.db
+    store.claim(db, ProtocolCache(), episode_id, "a", 30.0, MODEL, True, task_prior="v2")
+    store.claim(db, ProtocolCache(), episode_id, "a", 30.0, MODEL, True, task_prior="v1")  # the same holder again
+    with db.session() as session:
+        episode = session.get_one(Episode, episode_id)
+        assert (episode.model_sha256, episode.task_prior) == (MODEL, "v2")
