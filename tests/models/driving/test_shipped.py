@@ -33,3 +33,23 @@ def test_shipped_network_gives_q_for_every_hypothesis_of_a_real_observation(rng)
     q = library.q_values(obs)
     assert q.shape == (313, 5)
     assert np.all(np.isfinite(q))
+
+
+def test_the_shipped_evaluation_meets_the_issue_bars_and_is_the_committed_one():
+    """Held-out evaluation (``interject evaluate driving --write-manifest``): under 10% crashes, and each
+    policy beats the other tasks' policies on its own task for at least 80% of the 200 held-out tasks."""
+    import json
+
+    evaluation = read_manifest()["evaluation"]
+    assert evaluation["n_tasks"] == 200
+    assert evaluation["crash_rate"] < 0.10
+    assert evaluation["specific_fraction"] >= 0.80
+    committed = PRETRAINED_DIR.parents[2] / "analysis" / "results" / "driving" / "evaluation" / "summary.json"
+    assert json.loads(committed.read_text()) == evaluation
+
+
+def test_the_v1_network_behind_the_v1_results_is_kept_intact():
+    v1 = PRETRAINED_DIR.parent / "driving_v1"
+    manifest = read_manifest(v1)
+    assert sha256_of(v1 / manifest["weights"]) == manifest["sha256"]
+    assert load_task_prior(v1).name == "v1"
