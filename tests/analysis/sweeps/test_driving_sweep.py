@@ -1,15 +1,18 @@
 """The driving sweep on a development network (seeded random weights, labelled as such): it runs end to end,
-is reproducible from its seeds, and shares its episodes across methods."""
+is reproducible from its seeds, and shares its episodes across methods; the committed sweep of the shipped
+network meets issue 4's conditions."""
 
 from __future__ import annotations
 
 import csv
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from analysis.pareto import dominance_violations, read_points
 from analysis.sweeps.driving import (
     DRIVING_CSV_COLUMNS,
     NEVER_QUERY,
@@ -145,3 +148,53 @@ def test_bot_expert_draws_persona_tasks_and_answers_by_the_previews_outcomes(dev
         if abs(utility_gap) > 1e-3:
             assert chosen == (0 if utility_gap > 0 else 1)
     assert run_driving_point(cfg, "random", 1.0) == run_driving_point(cfg, "random", 1.0)
+
+
+# -- the committed sweep (analysis/results/driving/README.md has the command) -----------------------------------
+
+RESULTS = Path(__file__).resolve().parents[3] / "analysis" / "results" / "driving"
+PAPER_PROTOCOL = RESULTS.parents[2] / "study_protocols" / "paper_driving_study.yaml"
+
+
+def committed_rows() -> list[dict[str, str]]:
+    with (RESULTS / "sweep.csv").open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def calibrated_evoi_row(rows: list[dict[str, str]]) -> dict[str, str]:
+    """The EVOI row at the paper protocol's calibrated c (the grid is c x {1/25, 1/5, 1, 5, 25})."""
+    from backend.server.protocol.loader import load_protocol
+
+    (ours,) = [c for c in load_protocol(PAPER_PROTOCOL).protocol.conditions if c.method == "evoi"]
+    (row,) = [r for r in rows if r["method"] == "evoi" and float(r["param"]) == pytest.approx(ours.parameter, rel=1e-3)]
+    return row
+
+
+def test_the_committed_sweep_has_evois_frontier_above_both_baselines():
+    points = read_points(RESULTS / "sweep.csv")
+    assert (RESULTS / "sweep.png").stat().st_size > 0
+    assert {p.episodes for p in points} == {50}
+    ours = [p for p in points if p.method == "evoi"]
+    for baseline in ("uncertainty", "random"):
+        # no baseline point scores above EVOI's frontier at its number of queries, not even within its SE
+        assert dominance_violations(ours, [p for p in points if p.method == baseline], tolerance_se=0.0) == []
+
+
+def test_evoi_at_its_calibrated_c_beats_the_never_query_agent():
+    rows = committed_rows()
+    (never,) = [r for r in rows if (r["method"], float(r["param"])) == NEVER_QUERY]
+    ours = calibrated_evoi_row(rows)
+    assert float(ours["mean_score"]) > float(never["mean_score"])
+    assert float(ours["paired_gain"]) > 2 * float(ours["se_paired_gain"])  # on the same 50 drives
+
+
+@pytest.mark.expensive
+def test_the_calibrated_evoi_row_regenerates():
+    # Same episodes, same seeds; numpy's matrix products may round differently on another CPU's BLAS kernel,
+    # which can flip a near-tie of two actions, so the score is compared within a tenth of its SE.
+    from models.driving.artifact import PRETRAINED_DIR
+
+    expected = calibrated_evoi_row(committed_rows())
+    point = run_driving_point(DrivingSweepConfig(model_dir=PRETRAINED_DIR), "evoi", float(expected["param"]))
+    assert point.point.mean_queries == pytest.approx(float(expected["mean_queries"]), abs=0.1)
+    assert point.point.mean_score == pytest.approx(float(expected["mean_score"]), abs=0.1 * float(expected["se_score"]))
