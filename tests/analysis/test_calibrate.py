@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 from analysis.calibrate import bisect_parameter
+from backend.server.protocol.loader import load_protocol
 
 
 def test_bisection_on_a_decreasing_threshold_curve():
@@ -43,71 +47,32 @@ def test_bisection_stops_at_the_first_point_within_tolerance():
     assert len(result.tried) == len(calls) < 30
 
 
-def test_calibrate_command_rewrites_the_protocol(tmp_path):
-    import subprocess
-    import sys
-    from pathlib import Path
+DEMO = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
 
-    from backend.server.protocol.loader import load_protocol
+
+def calibrate_command(tmp_path: Path, *extra: str) -> tuple[Path, list[str]]:
+    """A 3 s copy of the demo protocol and the command that calibrates it on a development network, fast."""
     from tests.devmodel import export_development_network
 
     model_dir = export_development_network(tmp_path / "dev_model", seed=2)
-    source = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
     protocol = tmp_path / "demo.yaml"
-    protocol.write_text(source.read_text().replace("duration_s: 20", "duration_s: 3"))
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "backend.cli",
-            "calibrate",
-            "--protocol",
-            str(protocol),
-            "--target-queries",
-            "1",
-            "--episodes",
-            "1",
-            "--iterations",
-            "2",
-            "--hypotheses",
-            "6",
-            "--model-dir",
-            str(model_dir),
-        ],
-        check=True,
-        capture_output=True,
-    )
-    before = load_protocol(source).protocol
+    protocol.write_text(DEMO.read_text().replace("duration_s: 20", "duration_s: 3"))
+    command = [sys.executable, "-m", "backend.cli", "calibrate", "--protocol", str(protocol), "--target-queries", "1"]
+    command += ["--episodes", "1", "--iterations", "2", "--hypotheses", "6", "--model-dir", str(model_dir), *extra]
+    return protocol, command
+
+
+def test_calibrate_command_rewrites_the_protocol(tmp_path):
+    protocol, command = calibrate_command(tmp_path)  # the default expert: the study's bots
+    subprocess.run(command, check=True, capture_output=True)
+    before = load_protocol(DEMO).protocol
     after = load_protocol(protocol).protocol
     assert [c.id for c in after.conditions] == [c.id for c in before.conditions]
     assert any(a.parameter != b.parameter for a, b in zip(after.conditions, before.conditions, strict=True))
 
 
 def test_calibrate_command_can_calibrate_one_condition_and_names_unknown_ones(tmp_path):
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    from backend.server.protocol.loader import load_protocol
-    from tests.devmodel import export_development_network
-
-    model_dir = export_development_network(tmp_path / "dev_model", seed=2)
-    source = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
-    protocol = tmp_path / "demo.yaml"
-    protocol.write_text(source.read_text().replace("duration_s: 20", "duration_s: 3"))
-    command = [sys.executable, "-m", "backend.cli", "calibrate", "--protocol", str(protocol), "--target-queries", "1"]
-    command += [
-        "--episodes",
-        "1",
-        "--iterations",
-        "2",
-        "--hypotheses",
-        "6",
-        "--model-dir",
-        str(model_dir),
-        "--expert",
-        "q",
-    ]
+    protocol, command = calibrate_command(tmp_path, "--expert", "q")
     before = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}
     subprocess.run([*command, "--condition", "random"], check=True, capture_output=True)
     after = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}

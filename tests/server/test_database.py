@@ -18,6 +18,17 @@ from backend.server.db.migrate import alembic_config, current_revision, head_rev
 from backend.server.db.models import Base
 
 
+def _insert_a_study(connection) -> None:
+    """A row that a migration must keep."""
+    connection.execute(
+        text(
+            "INSERT INTO studies (slug, title, protocol_text, protocol_sha256, is_open, created_at)"
+            " VALUES ('s', 'S', 'slug: s', :sha, true, :now)"
+        ),
+        {"sha": "0" * 64, "now": utcnow()},
+    )
+
+
 def test_migrations_create_exactly_the_models(database_url: str):
     database = Database(database_url)
     try:
@@ -38,13 +49,7 @@ def test_0005_adds_step_features_to_a_database_with_data_and_comes_off_again(dat
         with database.engine.begin() as connection:
             command.upgrade(alembic_config(connection), "0004")
         with database.engine.begin() as connection:
-            connection.execute(
-                text(
-                    "INSERT INTO studies (slug, title, protocol_text, protocol_sha256, is_open, created_at)"
-                    " VALUES ('s', 'S', 'slug: s', :sha, true, :now)"
-                ),
-                {"sha": "0" * 64, "now": utcnow()},
-            )
+            _insert_a_study(connection)
         upgrade_database(database.engine)
         assert current_revision(database.engine) == head_revision()
         columns = {column["name"]: column for column in inspect(database.engine).get_columns("step_features")}
@@ -78,13 +83,7 @@ def test_0006_adds_the_episodes_task_prior_and_comes_off_again(database_url: str
     try:
         with database.engine.begin() as connection:
             command.upgrade(alembic_config(connection), "0005")
-            connection.execute(
-                text(
-                    "INSERT INTO studies (slug, title, protocol_text, protocol_sha256, is_open, created_at)"
-                    " VALUES ('s', 'S', 'slug: s', :sha, true, :now)"
-                ),
-                {"sha": "0" * 64, "now": utcnow()},
-            )
+            _insert_a_study(connection)
         upgrade_database(database.engine)
         columns = {column["name"]: column for column in inspect(database.engine).get_columns("episodes")}
         assert columns["task_prior"]["nullable"]  # episodes from before it ran with the v1 network
