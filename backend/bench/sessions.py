@@ -30,7 +30,7 @@ from backend.server.ws.messages import FrameHeader, FrameKind
 
 GAP_LIMIT_MS = 100.0
 EPISODE_S = 10
-LADDER = (2, 4, 6, 8, 10, 12, 14, 16, 20, 24)
+LADDER = (2, 4, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48)
 THINK_S = 0.5
 
 PROTOCOL = textwrap.dedent(
@@ -172,6 +172,8 @@ def _capacity(fast: bool, rng: np.random.Generator) -> tuple[int, dict[int, floa
                 if failed or p95 >= GAP_LIMIT_MS:
                     break
                 held = sessions
+            if held == LADDER[-1]:
+                print(f"  {road} road held the ladder's top ({held}): its capacity may be higher", flush=True)
         finally:
             server.stop()
     return held, p95s
