@@ -11,6 +11,12 @@ task (the env's reward, in [0, 1] per step, summed over the 40 steps).
 (:mod:`analysis.bots`): the true task is a drawn persona's stated-preference task, and each answer is a
 Boltzmann choice by that task over where the two options' one-second previews leave the car. Calibrating a
 study protocol this way matches the query counts a simulated study will see.
+
+``block_size > 1`` drives the episodes in blocks, as a study's participant drives a condition's block: one
+true task per block, and the robot's belief carried from drive to drive (the server starts each drive of a
+block from the posterior after the block's earlier ones). ``scenario_seeds`` then gives the traffic of each
+drive of a block, as a protocol's ``seeds`` do. With the defaults (blocks of one, drawn traffic) every
+episode is what it always was.
 """
 
 from __future__ import annotations
@@ -78,6 +84,9 @@ class DrivingSweepConfig:
     :param model_dir: the shipped network's folder.
     :param expert: ``"q"``, the paper's Boltzmann expert on the true task's Q over prior tasks; ``"bot"``, the
         study's simulated participants (module docstring).
+    :param block_size: drives per simulated participant, with the belief carried over (``episodes`` must be a
+        multiple of it).
+    :param scenario_seeds: traffic seed of each drive of a block, in order (cycled); empty: drawn per episode.
     """
 
     episodes: int = 50
@@ -89,6 +98,12 @@ class DrivingSweepConfig:
     repeat_rule: RepeatRule = RepeatRule.EXCLUDE
     model_dir: Path = PRETRAINED_DIR
     expert: Literal["q", "bot"] = "q"
+    block_size: int = 1
+    scenario_seeds: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.block_size < 1 or self.episodes % self.block_size:
+            raise ValueError(f"episodes ({self.episodes}) must be a whole number of blocks of {self.block_size}")
 
 
 @dataclass(frozen=True)
@@ -146,15 +161,25 @@ def run_driving_episode(
     env: InterjectHighwayEnv,
     episode: int,
 ) -> DrivingEpisode:
-    """One episode: the expert knows the true task; the agent acts and asks until a crash or the time limit."""
-    task_rng, expert_rng, strategy_rng = episode_streams(config.seed, episode)
+    """One episode: the expert knows the true task; the agent acts and asks until a crash or the time limit.
+
+    The true task comes from the episode's block (``episode // block_size``); the agent keeps its belief from
+    the block's previous drive.
+    """
+    block, position = divmod(episode, config.block_size)
+    task_rng = episode_streams(config.seed, block)[0]
+    _, expert_rng, strategy_rng = episode_streams(config.seed, episode)
     prior = _prior(config.model_dir)
     true_task = persona_task(task_rng, prior) if config.expert == "bot" else sample_task(task_rng, prior)
-    traffic_seed = int(task_rng.integers(2**31))
+    if config.scenario_seeds:
+        traffic_seed = config.scenario_seeds[position % len(config.scenario_seeds)]
+    else:  # the block's stream gives each of its drives its own traffic
+        for _ in range(position + 1):
+            traffic_seed = int(task_rng.integers(2**31))
     expert = BoltzmannHuman(config.beta)
     true_features = network.task_features(true_task.encode(prior)[None])
     obs, _ = env.reset(seed=traffic_seed, options={"task": true_task})
-    agent.reset()
+    agent.reset(keep_belief=position > 0)
     score, crashed, steps = 0.0, False, 0
     asked: list[tuple[int, int, int]] = []
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -259,7 +260,7 @@ def evaluate_driving(
 def calibrate(
     protocol: Annotated[Path, typer.Option(help="Protocol YAML whose condition parameters are rewritten.")],
     target_queries: Annotated[float, typer.Option(help="Queries per episode every method should ask.")],
-    episodes: Annotated[int, typer.Option(help="Simulated episodes per tried parameter.")] = 10,
+    episodes: Annotated[int, typer.Option(help="Simulated drives (with --blocks: blocks) per tried value.")] = 10,
     iterations: Annotated[int, typer.Option(help="Most bisection steps per condition.")] = 14,
     tolerance: Annotated[
         float, typer.Option(help="Stop a condition's bisection within this fraction of the target.")
@@ -273,6 +274,13 @@ def calibrate(
     seed: Annotated[int, typer.Option(help="Seed of the simulated participants and traffic.")] = 0,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     expert: DrivingExpert = ExpertKind.bot,
+    blocks: Annotated[
+        bool,
+        typer.Option(
+            help="Simulate whole blocks: each of the --episodes participants drives the protocol's per_condition "
+            "drives on the condition's seeds, the belief carried from drive to drive, as in the study.",
+        ),
+    ] = False,
     dry_run: Annotated[bool, typer.Option(help="Print the parameters without writing the file.")] = False,
     workers: Annotated[int, typer.Option(help="Worker processes, one condition each (0 = one per core).")] = 0,
 ) -> None:
@@ -301,7 +309,18 @@ def calibrate(
         raise typer.BadParameter(f"no condition {', '.join(unknown)} in {protocol}", param_hint="--condition")
     chosen = [(index, c) for index, c in enumerate(every) if not condition or c.id in condition]
     tolerance_queries = tolerance * target_queries
-    jobs = [(c.method, c.beta, target_queries, simulation, iterations, tolerance_queries) for _, c in chosen]
+    block = loaded.protocol.episodes.per_condition if blocks else 1
+
+    def condition_simulation(index: int) -> DrivingSweepConfig:
+        if not blocks:
+            return simulation
+        seeds = tuple(loaded.protocol.seeds_for(index))
+        return dataclasses.replace(simulation, episodes=episodes * block, block_size=block, scenario_seeds=seeds)
+
+    jobs = [
+        (c.method, c.beta, target_queries, condition_simulation(index), iterations, tolerance_queries)
+        for index, c in chosen
+    ]
     results = calibrate_conditions(jobs, workers)
     for (index, cond), result in zip(chosen, results, strict=True):
         (key,) = cond.parameters

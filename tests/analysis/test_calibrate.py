@@ -50,13 +50,13 @@ def test_bisection_stops_at_the_first_point_within_tolerance():
 DEMO = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
 
 
-def calibrate_command(tmp_path: Path, *extra: str) -> tuple[Path, list[str]]:
-    """A 3 s copy of the demo protocol and the command that calibrates it on a development network, fast."""
+def calibrate_command(tmp_path: Path, *extra: str, source: Path = DEMO) -> tuple[Path, list[str]]:
+    """A 3 s copy of a protocol (the demo's) and the command that calibrates it on a development network, fast."""
     from tests.devmodel import export_development_network
 
     model_dir = export_development_network(tmp_path / "dev_model", seed=2)
-    protocol = tmp_path / "demo.yaml"
-    protocol.write_text(DEMO.read_text().replace("duration_s: 20", "duration_s: 3"))
+    protocol = tmp_path / source.name
+    protocol.write_text(source.read_text().replace("duration_s: 20", "duration_s: 3"))
     command = [sys.executable, "-m", "backend.cli", "calibrate", "--protocol", str(protocol), "--target-queries", "1"]
     command += ["--episodes", "1", "--iterations", "2", "--hypotheses", "6", "--model-dir", str(model_dir), *extra]
     return protocol, command
@@ -82,3 +82,29 @@ def test_calibrate_command_can_calibrate_one_condition_and_names_unknown_ones(tm
     assert refused.returncode != 0
     assert "no condition nope" in refused.stderr
     assert {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions} == after
+
+
+def test_calibrate_blocks_simulates_the_protocols_blocks(tmp_path, monkeypatch):
+    """--blocks: each simulated participant drives the condition's seeds, belief carried (in-process)."""
+    from typer.testing import CliRunner
+
+    import analysis.calibrate as calibration
+    from backend.cli import app
+
+    paper = DEMO.parent / "paper_driving_study.yaml"  # blocks of 5 drives
+    protocol, command = calibrate_command(tmp_path, "--blocks", "--episodes", "2", "--dry-run", source=paper)
+    simulations = []
+
+    def recording(jobs, workers=0):
+        simulations.extend(job[3] for job in jobs)
+        return [calibration.CalibrationResult(job[0], 0.5, 1.0) for job in jobs]
+
+    monkeypatch.setattr(calibration, "calibrate_conditions", recording)
+    result = CliRunner().invoke(app, command[3:])
+    assert result.exit_code == 0, result.output
+    protocol_model = load_protocol(protocol).protocol
+    assert len(simulations) == len(protocol_model.conditions) and protocol_model.episodes.per_condition == 5
+    for index, simulation in enumerate(simulations):
+        assert simulation.block_size == protocol_model.episodes.per_condition
+        assert simulation.episodes == 2 * simulation.block_size
+        assert list(simulation.scenario_seeds) == protocol_model.seeds_for(index)

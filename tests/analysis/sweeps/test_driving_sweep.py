@@ -198,3 +198,40 @@ def test_the_calibrated_evoi_row_regenerates():
     point = run_driving_point(DrivingSweepConfig(model_dir=PRETRAINED_DIR), "evoi", float(expected["param"]))
     assert point.point.mean_queries == pytest.approx(float(expected["mean_queries"]), abs=0.1)
     assert point.point.mean_score == pytest.approx(float(expected["mean_score"]), abs=0.1 * float(expected["se_score"]))
+
+
+def test_blocks_keep_the_task_and_the_belief_across_their_drives(dev_model_dir, monkeypatch):
+    from backend.agent import OnlineAgent
+    from backend.envs.highway import InterjectHighwayEnv
+
+    resets, tasks, seeds = [], [], []
+    agent_reset, env_reset = OnlineAgent.reset, InterjectHighwayEnv.reset
+
+    def recording_agent_reset(self, keep_belief=False):
+        resets.append(keep_belief)
+        agent_reset(self, keep_belief)
+
+    def recording_env_reset(self, *, seed=None, options=None):
+        if options and "task" in options:  # an episode's reset (highway-env also resets on construction)
+            seeds.append(seed)
+            tasks.append(options["task"])
+        return env_reset(self, seed=seed, options=options)
+
+    monkeypatch.setattr(OnlineAgent, "reset", recording_agent_reset)
+    monkeypatch.setattr(InterjectHighwayEnv, "reset", recording_env_reset)
+    blocks = config(dev_model_dir, episodes=4, block_size=2, scenario_seeds=(7, 8), expert="bot")
+    run_driving_point(blocks, "random", 1.0)
+    assert resets == [False, True, False, True]  # the belief carries over within a block only
+    assert tasks[0] == tasks[1] != tasks[2] == tasks[3]  # one participant per block
+    assert seeds == [7, 8, 7, 8]  # the protocol's scenarios, in order
+
+    resets.clear(), tasks.clear(), seeds.clear()
+    run_driving_point(config(dev_model_dir, episodes=4, block_size=2), "random", 1.0)
+    assert tasks[0] == tasks[1] and len(set(seeds)) == 4  # drawn traffic differs from drive to drive
+    with pytest.raises(ValueError, match="whole number of blocks"):
+        config(dev_model_dir, episodes=3, block_size=2)
+
+
+def test_blocks_of_one_are_the_plain_episodes(dev_model_dir):
+    plain = run_driving_point(config(dev_model_dir, episodes=3), "evoi", 0.01)
+    assert run_driving_point(config(dev_model_dir, episodes=3, block_size=1), "evoi", 0.01) == plain
