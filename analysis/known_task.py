@@ -49,11 +49,9 @@ def known_task_metrics(data: StudyData, model_dir: Path = PRETRAINED_DIR, worker
     ran_with = set(data["episodes"]["model_sha256"].dropna())
     if ran_with and ran_with != {sha}:
         raise KnownTaskError(f"the study ran with network {sorted(ran_with)}, not {sha} from {model_dir}")
-    prior = study_prior(data)
-    if prior != load_task_prior(model_dir):
-        raise KnownTaskError(
-            f"the study's task prior is {prior.name!r}, the network's {load_task_prior(model_dir).name!r}"
-        )
+    prior, network_prior = study_prior(data), load_task_prior(model_dir)
+    if prior != network_prior:
+        raise KnownTaskError(f"the study's task prior is {prior.name!r}, the network's {network_prior.name!r}")
     episodes = study_episodes(data).merge(data["episodes"][["id", "seed"]], left_on="episode_id", right_on="id")
     preferences = stated_preferences(data).set_index("participant")
     people, jobs = [], []

@@ -13,7 +13,14 @@ from typing import Literal
 
 import numpy as np
 
-from backend.envs.tasks import LANES_COUNT, DrivingTask, StatedPreferences, task_from_preferences
+from backend.envs.tasks import (
+    DEFAULT_PRIOR,
+    LANES_COUNT,
+    DrivingTask,
+    StatedPreferences,
+    TaskPrior,
+    task_from_preferences,
+)
 
 SPEED_RANGE_M_S = (20.0, 30.0)
 GENDERS = ("female", "male", "non_binary", "undisclosed")
@@ -32,11 +39,15 @@ class Persona:
 
     @property
     def task(self) -> DrivingTask:
-        return task_from_preferences(
-            StatedPreferences(
-                preferred_lane=self.preferred_lane, preferred_speed=self.preferred_speed_m_s, priority=self.priority
-            )
+        """The stated-preference task under the shipped network's prior (the server's, when it runs that one)."""
+        return self.task_under(DEFAULT_PRIOR)
+
+    def task_under(self, prior: TaskPrior) -> DrivingTask:
+        """The stated-preference task under ``prior``."""
+        preferences = StatedPreferences(
+            preferred_lane=self.preferred_lane, preferred_speed=self.preferred_speed_m_s, priority=self.priority
         )
+        return task_from_preferences(preferences, prior)
 
 
 def draw_persona(rng: np.random.Generator, genders: tuple[str, ...] = GENDERS) -> Persona:

@@ -36,15 +36,7 @@ from analysis.pareto import SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
-from backend.envs.tasks import (
-    DrivingTask,
-    StatedPreferences,
-    TaskPrior,
-    encode_tasks,
-    sample_task,
-    sample_tasks,
-    task_from_preferences,
-)
+from backend.envs.tasks import DrivingTask, TaskPrior, encode_tasks, sample_task, sample_tasks
 from backend.querying import BoltzmannHuman, RepeatRule, make_discrete_strategy
 from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior
 from models.mlp import BoundLibrary, TaskConditionedMLP
@@ -140,11 +132,7 @@ def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.ra
 
 def persona_task(rng: np.random.Generator, prior: TaskPrior) -> DrivingTask:
     """The stated-preference task of a persona drawn as ``interject bots`` draws them."""
-    persona = draw_persona(rng)
-    preferences = StatedPreferences(
-        preferred_lane=persona.preferred_lane, preferred_speed=persona.preferred_speed_m_s, priority=persona.priority
-    )
-    return task_from_preferences(preferences, prior)
+    return draw_persona(rng).task_under(prior)
 
 
 def preview_outcome(env: InterjectHighwayEnv, action: int) -> Outcome:
@@ -177,26 +165,27 @@ def run_driving_episode(
         for _ in range(position + 1):
             traffic_seed = int(task_rng.integers(2**31))
     expert = BoltzmannHuman(config.beta)
-    true_features = network.task_features(true_task.encode(prior)[None])
+    true_features = network.task_features(true_task.encode(prior)[None]) if config.expert == "q" else None
     obs, _ = env.reset(seed=traffic_seed, options={"task": true_task})
     agent.reset(keep_belief=position > 0)
     score, crashed, steps = 0.0, False, 0
     asked: list[tuple[int, int, int]] = []
 
-    def first_is_chosen(first: int, second: int, q_true: np.ndarray) -> bool:
+    def first_is_chosen(first: int, second: int, obs: np.ndarray) -> bool:
+        """The expert's answer at the current state (only asked states pay for the expert's model)."""
         if config.expert == "bot":
             left, right = preview_outcome(env, first), preview_outcome(env, second)
             return bool(expert_rng.random() < left_probability(left, right, true_task, config.beta))
+        q_true = network.q_from_features(network.observation_part(obs), true_features)[0]
         return expert.prefers_first(q_true[first], q_true[second], expert_rng)
 
     while True:
         agent.observe(obs)
-        q_true = network.q_from_features(network.observation_part(obs), true_features)[0]
         decision = agent.decide(strategy_rng)
         while decision.is_query:
             first, second = decision.pair
             asked.append((steps, first, second))
-            chosen = 0 if first_is_chosen(first, second, q_true) else 1
+            chosen = 0 if first_is_chosen(first, second, obs) else 1
             agent.learn(decision, chosen)
             decision = agent.decide(strategy_rng)
         obs, reward, terminated, truncated, info = env.step(int(decision.action))
