@@ -169,9 +169,17 @@ def train_driving(
     export_dir: Annotated[
         Path | None, typer.Option(help="Write the trained network and its manifest here at the end.")
     ] = None,
+    hyper: Annotated[
+        str, typer.Option(help="Hyperparameter set: paper (the robot's library) or people (the people model).")
+    ] = "paper",
 ) -> None:
-    """Train the task-conditioned driving DQN (paper hyperparameters), checkpointing as it goes."""
-    from models.driving.train import TrainConfig, export_checkpoint, train
+    """Train the task-conditioned driving DQN, checkpointing as it goes."""
+    from models.driving.train import HYPERPARAMETER_SETS, TrainConfig, export_checkpoint, train
+
+    if hyper not in HYPERPARAMETER_SETS:
+        raise typer.BadParameter(
+            f"unknown set {hyper!r}; one of {', '.join(HYPERPARAMETER_SETS)}", param_hint="--hyper"
+        )
 
     config = TrainConfig(
         total_steps=steps,
@@ -181,6 +189,7 @@ def train_driving(
         checkpoint_every=checkpoint_every,
         task_prior=prior,
         resume=resume,
+        hyper=HYPERPARAMETER_SETS[hyper],
     )
     train(config)
     if export_dir is not None:

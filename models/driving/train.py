@@ -60,6 +60,26 @@ class DQNHyperparameters:
     """Hidden layer widths of the Q-network."""
 
 
+PEOPLE_HYPERPARAMETERS = DQNHyperparameters(
+    learning_rate=3e-4,
+    buffer_size=20_000,
+    batch_size=64,
+    target_update_interval=200,
+    exploration_fraction=0.5,
+    net_arch=(128, 128, 128),
+)
+"""The simulated people's network: an independent Q-function for the Q-based teacher (fair-evidence issue).
+
+It is trained on the same task prior with another seed and deliberately other settings (three narrower layers,
+a smaller step, larger batches, slower target syncs, a shorter exploration phase), so that its Q-values are
+not a copy of the robot's library: a person simulated from it disagrees with the robot where the two
+networks generalise differently, as a real person's values would.
+"""
+
+HYPERPARAMETER_SETS = {"paper": DQNHyperparameters(), "people": PEOPLE_HYPERPARAMETERS}
+"""Named settings for ``interject train driving --hyper``."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run of the driving Q-library."""
@@ -162,6 +182,11 @@ def progress_record(model, clock: RunClock) -> dict:
     return {"steps": int(model.num_timesteps), "wall_seconds": round(clock.total(), 1), **episode_summary(model)}
 
 
+def hyperparameter_record(hyper: DQNHyperparameters) -> dict:
+    """The hyperparameters as the checkpoint's JSON state stores them (tuples as lists)."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(hyper).items()}
+
+
 def save_checkpoint(model, config: TrainConfig, clock: RunClock, history: list[dict], segments: list[dict]) -> None:
     """Model (with optimizer), replay buffer and state. Every file is written under a temporary name and
     renamed into place, so a kill mid-write leaves the previous checkpoint's files intact."""
@@ -175,7 +200,7 @@ def save_checkpoint(model, config: TrainConfig, clock: RunClock, history: list[d
         "seed": config.seed,
         "n_envs": config.n_envs,
         "task_prior": config.task_prior,
-        "hyperparameters": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config.hyper).items()},
+        "hyperparameters": hyperparameter_record(config.hyper),
         "wall_seconds": round(clock.total(), 1),
         "history": history,
         "segments": segments,
@@ -268,6 +293,8 @@ def train(config: TrainConfig):
                 f"the checkpoint in {config.checkpoint_dir} was trained on task prior {state['task_prior']!r}, "
                 f"not {config.task_prior!r}"
             )
+        if state["hyperparameters"] != hyperparameter_record(config.hyper):
+            raise ValueError(f"the checkpoint in {config.checkpoint_dir} was trained with other hyperparameters")
         history = state["history"]
         clock.before = state["wall_seconds"]
         env = make_vec_env(config, seed_offset=state["steps"])
