@@ -4,13 +4,22 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 BENCH ?=
+# pytest-xdist workers for the Python suites: one per core (tests that need a port, a database or a browser
+# each take their own).
+TEST_WORKERS ?= auto
 # The browser app (frontend/): rebuilt into frontend/dist only when a source changed (the stamp lives in dist).
 FRONTEND_STAMP := frontend/dist/.built
 NODE_STAMP := frontend/node_modules/.installed
 FRONTEND_SOURCES := $(shell find frontend/src frontend/scripts -type f) frontend/index.html \
 	frontend/package.json frontend/tsconfig.json frontend/vite.config.ts
 
-.PHONY: setup frontend run test test-expensive scale-test bench lint format clean
+.PHONY: provision setup frontend run test test-frontend test-python test-expensive test-ci-subset scale-test bench lint \
+	format clean
+
+# The system software the tests need (Chromium, nginx, Node.js, a running PostgreSQL): installs what is
+# missing when run as root, otherwise prints the command to run (deploy/provision.sh).
+provision:
+	deploy/provision.sh
 
 setup: $(STAMP)
 
@@ -33,12 +42,22 @@ $(FRONTEND_STAMP): $(NODE_STAMP) $(FRONTEND_SOURCES)
 run: setup frontend
 	$(VENV)/bin/interject serve --protocol study_protocols/demo.yaml --host 127.0.0.1 --port 8000
 
-test: setup frontend
-	cd frontend && npm test
-	$(VENV)/bin/pytest
+test: test-frontend test-python
 
+test-frontend: provision $(NODE_STAMP)
+	cd frontend && npm test
+
+test-python: provision setup frontend
+	$(VENV)/bin/pytest -n $(TEST_WORKERS)
+
+# Every expensive test (the 100-seed fast-road equivalence, the full regenerations of committed results): run it
+# before a change to the road, the models or the committed results.
 test-expensive: setup
-	INTERJECT_EXPENSIVE=1 $(VENV)/bin/pytest -m expensive -n 2
+	INTERJECT_EXPENSIVE=1 $(VENV)/bin/pytest -m expensive -n $(TEST_WORKERS)
+
+# The fixed part of the expensive tests that CI runs (marker ci_subset; tests/conftest.py says which).
+test-ci-subset: setup
+	INTERJECT_EXPENSIVE=1 $(VENV)/bin/pytest -m ci_subset -n $(TEST_WORKERS)
 
 # Two server instances on the local PostgreSQL behind nginx (apt-get install -y nginx), simulated
 # participants, one instance SIGKILLed mid-study; figures in var/scale/scale_test.json (tests/deploy/test_scale.py).

@@ -1,9 +1,35 @@
-"""Shared fixtures: a seeded generator for every test that needs randomness."""
+"""Shared fixtures and the opt-in test groups.
+
+``make test`` runs everything but two groups that cost minutes each:
+
+- ``expensive`` tests run only with ``INTERJECT_EXPENSIVE=1`` (``make test-expensive``: every one of them, for a
+  local run before a change to the road, the models or the committed results). Those also marked
+  ``ci_subset`` are the fixed part of them that CI runs (``make test-ci-subset``): enough to catch a broken
+  fast path or a committed result that no longer regenerates, at a fraction of the cost.
+- ``scale`` tests run only with ``INTERJECT_SCALE=1`` (``make scale-test``).
+"""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+
+OPT_IN_GROUPS = {
+    "expensive": ("INTERJECT_EXPENSIVE", "make test-expensive"),
+    "scale": ("INTERJECT_SCALE", "make scale-test"),
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for marker, (variable, command) in OPT_IN_GROUPS.items():
+        if os.environ.get(variable) == "1":
+            continue
+        skip = pytest.mark.skip(reason=f"{marker}: run with {variable}=1 ({command})")
+        for item in items:
+            if marker in item.keywords:
+                item.add_marker(skip)
 
 
 @pytest.fixture

@@ -17,6 +17,10 @@ from backend.envs.highway import PAPER_CONFIG, InterjectHighwayEnv, traffic_stat
 
 DEFAULT_SEEDS = (0, 1)
 ALL_SEEDS = tuple(range(100))
+#: The part of the 100 seeds that CI runs (``ci_subset``): ten seeds spread over the range, a different traffic
+#: draw each, enough to catch a fast path that breaks on an ordinary episode; every seed runs in
+#: ``make test-expensive``, which is the check to run before changing the road.
+CI_SEEDS = ALL_SEEDS[4::10]  # 4, 14, ..., 94
 STEPS = 40  # policy steps = simulated seconds of the paper's episode
 
 
@@ -46,7 +50,9 @@ def test_fast_road_equals_stock_over_an_episode(seed: int) -> None:
 
 
 @pytest.mark.expensive
-@pytest.mark.parametrize("seed", ALL_SEEDS)
+@pytest.mark.parametrize(
+    "seed", [pytest.param(seed, marks=pytest.mark.ci_subset) if seed in CI_SEEDS else seed for seed in ALL_SEEDS]
+)
 def test_fast_road_equals_stock_over_100_episodes(seed: int) -> None:
     assert_episodes_equal(seed)
 

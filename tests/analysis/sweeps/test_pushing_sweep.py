@@ -129,7 +129,12 @@ def test_a_committed_row_regenerates_up_to_the_cpus_rounding():
     regenerated = run_pushing_point(config, "random", 0.111).point
     assert regenerated.mean_queries == pytest.approx(expected.mean_queries, abs=1e-4)  # the same questions
     assert regenerated.mean_score == pytest.approx(expected.mean_score, abs=CROSS_CPU_SCORE_TOLERANCE)
-    assert run_pushing_point(config, "random", 0.111).point == regenerated  # and exactly so on one machine
+
+
+def test_a_point_is_exactly_reproducible_on_one_machine():
+    # The same code path as the committed row's regeneration, at a size that costs a second.
+    config = PushingSweepConfig(episodes=4, n_hypotheses=24, n_pairs=24)
+    assert run_pushing_point(config, "random", 0.111) == run_pushing_point(config, "random", 0.111)
 
 
 def test_with_the_originals_200_pairs_evoi_stays_above_both_baselines():
