@@ -10,11 +10,14 @@ practice and the result reproducible.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from analysis.sweeps.driving import DrivingSweepConfig, run_driving_point
+import numpy as np
+
+from analysis.sweeps.driving import DrivingPoint, DrivingSweepConfig, run_driving_point
 from backend.compute import run_jobs
 
 #: search brackets per method: (low, high, log-scale search)
@@ -27,12 +30,20 @@ BRACKETS: dict[str, tuple[float, float, bool]] = {
 
 @dataclass(frozen=True)
 class CalibrationResult:
-    """The chosen parameter, its simulated mean queries, and every (parameter, queries) tried."""
+    """The chosen parameter, its simulated mean queries, every (parameter, queries) tried, and the chosen
+    parameter's mean queries at each drive position of a block (one entry for blocks of one)."""
 
     method: str
     parameter: float
     mean_queries: float
     tried: list[tuple[float, float]] = field(default_factory=list)
+    by_position: tuple[float, ...] = ()
+
+
+def queries_by_position(point: DrivingPoint, block_size: int) -> tuple[float, ...]:
+    """Mean queries of a simulated point's drives at each position of their blocks (1st drive, 2nd, ...)."""
+    queries = np.array([episode.queries for episode in point.episodes], dtype=float)
+    return tuple(float(queries[position::block_size].mean()) for position in range(block_size))
 
 
 def bisect_parameter(
@@ -78,13 +89,18 @@ def calibrate_condition(
     iterations: int = 10,
     tolerance: float = 0.0,
 ) -> CalibrationResult:
-    """Calibrate one condition by simulated participants (Boltzmann experts with the condition's beta)."""
-    config = DrivingSweepConfig(**{**simulation.__dict__, "beta": beta})
+    """Calibrate one condition by simulated participants (the robot's model with the condition's beta; the
+    simulation's teacher answers)."""
+    config = dataclasses.replace(simulation, beta=beta)
+    points: dict[float, DrivingPoint] = {}
 
     def queries_at(parameter: float) -> float:
-        return run_driving_point(config, method, parameter).point.mean_queries
+        points[parameter] = run_driving_point(config, method, parameter)
+        return points[parameter].point.mean_queries
 
-    return bisect_parameter(queries_at, method, target, iterations, tolerance)
+    result = bisect_parameter(queries_at, method, target, iterations, tolerance)
+    by_position = queries_by_position(points[result.parameter], config.block_size)
+    return dataclasses.replace(result, by_position=by_position)
 
 
 CalibrationJob = tuple[str, float, float, DrivingSweepConfig, int, float]
@@ -98,3 +114,45 @@ def _calibrate_job(job: CalibrationJob) -> CalibrationResult:
 def calibrate_conditions(jobs: list[CalibrationJob], workers: int = 0) -> list[CalibrationResult]:
     """Every condition's calibration, conditions in parallel worker processes (0: one per core), in job order."""
     return run_jobs(_calibrate_job, jobs, workers, desc="calibration")
+
+
+@dataclass(frozen=True)
+class StudyCondition:
+    """What calibration needs of a protocol's condition (the CLI reads it from the protocol; the analysis
+    package does not import the server)."""
+
+    id: str
+    method: str
+    beta: float
+    seeds: tuple[int, ...]
+    """The condition's episode seeds, in block order."""
+
+
+def calibrate_study(
+    conditions: list[StudyCondition],
+    simulation: DrivingSweepConfig,
+    target: float,
+    iterations: int,
+    tolerance: float,
+    block_size: int,
+    workers: int = 0,
+) -> list[CalibrationResult]:
+    """Calibrate a study's conditions to ``target`` queries per drive (``tolerance``: a fraction of it).
+
+    With ``block_size > 1``, each of the simulation's ``episodes`` participants drives a condition's whole
+    block on its seeds with the belief carried from drive to drive, as the study does; with 1, drive by drive
+    from the prior. ``simulation`` gives the library, the network and the teacher.
+    """
+
+    def condition_simulation(condition: StudyCondition) -> DrivingSweepConfig:
+        if block_size == 1:
+            return simulation
+        return dataclasses.replace(
+            simulation,
+            episodes=simulation.episodes * block_size,
+            block_size=block_size,
+            scenario_seeds=condition.seeds,
+        )
+
+    jobs = [(c.method, c.beta, target, condition_simulation(c), iterations, tolerance * target) for c in conditions]
+    return calibrate_conditions(jobs, workers)

@@ -3,14 +3,16 @@ simulated expert, over parameter grids, on the task-conditioned Q-library.
 
 The robot's hypotheses are 100 tasks from the prior (``library_seed``); each evaluation episode draws its true
 task separately (not in the library) and its traffic from ``SeedSequence([seed, episode])``, identical across
-methods and parameters (common random numbers). The simulated expert answers with a Boltzmann model
-(beta 10) of the network conditioned on the true task. The score of an episode is its return under the true
-task (the env's reward, in [0, 1] per step, summed over the 40 steps).
+methods and parameters (common random numbers). The score of an episode is its return under the true task (the
+env's reward, in [0, 1] per step, summed over the 40 steps).
 
-``expert="bot"`` simulates the study's participants instead, as ``interject bots`` does against a server
-(:mod:`analysis.bots`): the true task is a drawn persona's stated-preference task, and each answer is a
-Boltzmann choice by that task over where the two options' one-second previews leave the car. Calibrating a
-study protocol this way matches the query counts a simulated study will see.
+Who answers is a :class:`analysis.teacher.Teacher`. The paper's simulated expert (``robot_q``) is Boltzmann
+(beta 10) on the robot's own network at a true task drawn from the prior: the robot's model of the person is
+then exactly right. ``tasks="persona"`` with an ``outcome`` teacher simulates the study's participants, as
+``interject bots`` does against a server (:mod:`analysis.bots`): the true task is a drawn persona's
+stated-preference task, and each answer a choice over where the two options' one-second previews leave the car.
+A ``people_q`` teacher answers by the people model, a network trained apart from the robot's. Calibrating a
+study protocol with the study's teacher matches the query counts a simulated study will see.
 
 ``block_size > 1`` drives the episodes in blocks, as a study's participant drives a condition's block: one
 true task per block, and the robot's belief carried from drive to drive (the server starts each drive of a
@@ -29,16 +31,17 @@ from typing import Literal
 
 import numpy as np
 
-from analysis.bots.choice import Outcome, left_probability
+from analysis.bots.choice import Outcome
 from analysis.bots.persona import draw_persona
 from analysis.metrics import repetitive_steps
 from analysis.pareto import SweepPoint, plot_frontiers
+from analysis.teacher import Teacher
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DrivingTask, TaskPrior, encode_tasks, sample_task, sample_tasks
-from backend.querying import BoltzmannHuman, RepeatRule, make_discrete_strategy
-from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior
+from backend.querying import RepeatRule, make_discrete_strategy
+from models.driving.artifact import PEOPLE_DIR, PRETRAINED_DIR, Role, load_network, load_task_prior
 from models.mlp import BoundLibrary, TaskConditionedMLP
 
 #: The paper's driving grids (appendix B); Uncertainty's depend on the Q scale and are re-calibrated.
@@ -61,6 +64,10 @@ DRIVING_CSV_COLUMNS = (
 )
 #: the never-query agent (acting on the prior mean), the reference of the paired gains
 NEVER_QUERY = ("random", 0.0)
+PAPER_EXPERT = Teacher(answer_model="robot_q")
+"""The paper's simulated expert: Boltzmann (beta 10) on the robot's own network at the true task."""
+STUDY_TEACHER = Teacher(answer_model="outcome")
+"""The simulated participants of ``interject bots`` (an outcome teacher at the robot's beta, no mistakes)."""
 
 
 @dataclass(frozen=True)
@@ -71,11 +78,13 @@ class DrivingSweepConfig:
     :param n_hypotheses: size of the robot's task library.
     :param library_seed: seed of the library's tasks.
     :param seed: seed of the evaluation tasks, the traffic, the expert and the strategies.
-    :param beta: precision of the robot's model and of the simulated expert.
+    :param beta: precision of the robot's model of the person (the teacher has its own).
     :param duration: episode length [s] (the paper's 40).
-    :param model_dir: the shipped network's folder.
-    :param expert: ``"q"``, the paper's Boltzmann expert on the true task's Q over prior tasks; ``"bot"``, the
-        study's simulated participants (module docstring).
+    :param model_dir: the robot's network's folder.
+    :param teacher: who answers (module docstring); the default is the paper's expert.
+    :param tasks: where true tasks come from: ``"prior"``, the network's task prior (the paper's); ``"persona"``,
+        the stated-preference tasks of drawn personas (the study's participants).
+    :param people_dir: the people model's folder (``people_q`` teachers only).
     :param block_size: drives per simulated participant, with the belief carried over (``episodes`` must be a
         multiple of it).
     :param scenario_seeds: traffic seed of each drive of a block, in order (cycled); empty: drawn per episode.
@@ -89,7 +98,9 @@ class DrivingSweepConfig:
     duration: int = 40
     repeat_rule: RepeatRule = RepeatRule.EXCLUDE
     model_dir: Path = PRETRAINED_DIR
-    expert: Literal["q", "bot"] = "q"
+    teacher: Teacher = PAPER_EXPERT
+    tasks: Literal["prior", "persona"] = "prior"
+    people_dir: Path = PEOPLE_DIR
     block_size: int = 1
     scenario_seeds: tuple[int, ...] = ()
 
@@ -110,13 +121,21 @@ class DrivingEpisode:
 
 
 @cache
-def _network(model_dir: Path) -> TaskConditionedMLP:
-    return load_network(model_dir)
+def _network(model_dir: Path, role: Role = "robot") -> TaskConditionedMLP:
+    return load_network(model_dir, role)
 
 
 @cache
-def _prior(model_dir: Path) -> TaskPrior:
-    return load_task_prior(model_dir)
+def _prior(model_dir: Path, role: Role = "robot") -> TaskPrior:
+    return load_task_prior(model_dir, role)
+
+
+def expert_config(expert: Literal["q", "bot"], teacher: Teacher | None = None) -> dict:
+    """The sweep settings of the CLI's ``--expert`` shortcuts: ``q``, the paper's expert on prior tasks; ``bot``,
+    the study's participants on persona tasks; ``teacher`` replaces the shortcut's teacher."""
+    if expert == "q":
+        return {"teacher": teacher or PAPER_EXPERT, "tasks": "prior"}
+    return {"teacher": teacher or STUDY_TEACHER, "tasks": "persona"}
 
 
 def library_tasks(config: DrivingSweepConfig) -> list[DrivingTask]:
@@ -137,9 +156,41 @@ def persona_task(rng: np.random.Generator, prior: TaskPrior) -> DrivingTask:
 
 def preview_outcome(env: InterjectHighwayEnv, action: int) -> Outcome:
     """Where ``action``'s one-second preview leaves the car, as a query shows it (the env is left unchanged)."""
+    return preview_outcomes(env, action)[-1]
+
+
+def preview_outcomes(env: InterjectHighwayEnv, action: int) -> list[Outcome]:
+    """The car's outcome after each sub-step of ``action``'s preview; the last is the one a query shows."""
     preview = env.preview(action)
+    outcomes = [Outcome(lane=sub.lane, speed_m_s=sub.speed, crashed=sub.crashed) for sub in preview.substeps]
     last = preview.substeps[-1]
-    return Outcome(lane=last.lane, speed_m_s=last.speed, crashed=preview.crashed)
+    outcomes[-1] = Outcome(lane=last.lane, speed_m_s=last.speed, crashed=preview.crashed)
+    return outcomes
+
+
+class TeacherUtilities:
+    """The utilities a sweep's teacher compares at the current state (only asked states pay for them)."""
+
+    def __init__(self, config: DrivingSweepConfig, true_task: DrivingTask) -> None:
+        self.teacher = config.teacher
+        self.task = true_task
+        self.features: np.ndarray | None = None
+        self.network: TaskConditionedMLP | None = None
+        model = self.teacher.answer_model
+        if model != "outcome":
+            role: Role = "people" if model == "people_q" else "robot"
+            directory = config.people_dir if model == "people_q" else config.model_dir
+            self.network = _network(directory, role)
+            self.features = self.network.task_features(true_task.encode(_prior(directory, role))[None])
+
+    def pair(self, env: InterjectHighwayEnv, obs: np.ndarray, first: int, second: int) -> tuple[float, float]:
+        if self.network is None:
+            return (
+                self.teacher.clip_utility(preview_outcomes(env, first), self.task),
+                self.teacher.clip_utility(preview_outcomes(env, second), self.task),
+            )
+        q_true = self.network.q_from_features(self.network.observation_part(obs), self.features)[0]
+        return float(q_true[first]), float(q_true[second])
 
 
 def run_driving_episode(
@@ -158,26 +209,20 @@ def run_driving_episode(
     task_rng = episode_streams(config.seed, block)[0]
     _, expert_rng, strategy_rng = episode_streams(config.seed, episode)
     prior = _prior(config.model_dir)
-    true_task = persona_task(task_rng, prior) if config.expert == "bot" else sample_task(task_rng, prior)
+    true_task = persona_task(task_rng, prior) if config.tasks == "persona" else sample_task(task_rng, prior)
     if config.scenario_seeds:
         traffic_seed = config.scenario_seeds[position % len(config.scenario_seeds)]
     else:  # the block's stream gives each of its drives its own traffic
         for _ in range(position + 1):
             traffic_seed = int(task_rng.integers(2**31))
-    expert = BoltzmannHuman(config.beta)
-    true_features = network.task_features(true_task.encode(prior)[None]) if config.expert == "q" else None
+    utilities = TeacherUtilities(config, true_task)
     obs, _ = env.reset(seed=traffic_seed, options={"task": true_task})
     agent.reset(keep_belief=position > 0)
     score, crashed, steps = 0.0, False, 0
     asked: list[tuple[int, int, int]] = []
 
     def first_is_chosen(first: int, second: int, obs: np.ndarray) -> bool:
-        """The expert's answer at the current state (only asked states pay for the expert's model)."""
-        if config.expert == "bot":
-            left, right = preview_outcome(env, first), preview_outcome(env, second)
-            return bool(expert_rng.random() < left_probability(left, right, true_task, config.beta))
-        q_true = network.q_from_features(network.observation_part(obs), true_features)[0]
-        return expert.prefers_first(q_true[first], q_true[second], expert_rng)
+        return config.teacher.prefers_first(*utilities.pair(env, obs, first, second), expert_rng)
 
     while True:
         agent.observe(obs)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -25,7 +24,7 @@ SweepGrids = Annotated[
     list[str] | None, typer.Option(help="METHOD=V1,V2,... (repeatable); default: the paper's grids.")
 ]
 LibrarySeed = Annotated[int, typer.Option(help="Seed of the library's tasks or goals.")]
-ExpertBeta = Annotated[float, typer.Option(help="Precision of the robot's model and of the expert.")]
+ExpertBeta = Annotated[float, typer.Option(help="Precision of the robot's model of the person (and of the expert).")]
 
 
 class ExpertKind(StrEnum):
@@ -43,6 +42,13 @@ DrivingExpert = Annotated[
     ),
 ]
 Workers = Annotated[int, typer.Option(help="Worker processes (0 = one per core).")]
+TeacherOption = Annotated[
+    str,
+    typer.Option(
+        help="Who answers, as key=value pairs (analysis.teacher.parse_teacher): model=outcome|people_q|robot_q, "
+        "beta, mistake, myopia, indifference; e.g. 'model=people_q,beta=5,mistake=0.1'. Default: --expert's.",
+    ),
+]
 
 
 @sweep_app.command("gridworld")
@@ -89,11 +95,18 @@ def sweep_driving(
     grid: SweepGrids = None,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     expert: DrivingExpert = ExpertKind.q,
+    teacher: TeacherOption = "",
     workers: Workers = 0,
 ) -> None:
     """The paper's driving simulation: EVOI, Uncertainty and Random with a simulated Boltzmann expert."""
-    from analysis.sweeps.driving import PAPER_DRIVING_GRIDS, DrivingSweepConfig, run_driving_sweep
+    from analysis.sweeps.driving import PAPER_DRIVING_GRIDS, DrivingSweepConfig, expert_config, run_driving_sweep
+    from analysis.teacher import parse_teacher
     from models.driving.artifact import PRETRAINED_DIR
+
+    try:
+        simulated = expert_config(expert.value, parse_teacher(teacher) if teacher else None)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--teacher") from exc
 
     config = DrivingSweepConfig(
         episodes=episodes,
@@ -103,7 +116,7 @@ def sweep_driving(
         beta=beta,
         duration=duration,
         model_dir=model_dir or PRETRAINED_DIR,
-        expert=expert.value,  # type: ignore[arg-type]
+        **simulated,
     )
     grids = {**PAPER_DRIVING_GRIDS, **parse_grids(grid or [])}
     run_driving_sweep(config, grids, out=out, plot=plot, workers=workers)
@@ -193,7 +206,8 @@ def train_driving(
     )
     train(config)
     if export_dir is not None:
-        typer.echo(f"wrote {export_checkpoint(checkpoint_dir, export_dir)}")
+        role = "people" if hyper == "people" else "robot"
+        typer.echo(f"wrote {export_checkpoint(checkpoint_dir, export_dir, role)}")
 
 
 @train_app.command("pushing")
@@ -286,22 +300,29 @@ def calibrate(
     blocks: Annotated[
         bool,
         typer.Option(
-            help="Simulate whole blocks: each of the --episodes participants drives the protocol's per_condition "
-            "drives on the condition's seeds, the belief carried from drive to drive, as in the study.",
+            help="Simulate whole blocks (the default where blocks hold several drives): each of the --episodes "
+            "participants drives the condition's per_condition drives on its seeds, the belief carried from drive "
+            "to drive, as in the study. --no-blocks simulates drive by drive from the prior.",
         ),
-    ] = False,
+    ] = True,
+    teacher: TeacherOption = "",
     dry_run: Annotated[bool, typer.Option(help="Print the parameters without writing the file.")] = False,
     workers: Annotated[int, typer.Option(help="Worker processes, one condition each (0 = one per core).")] = 0,
 ) -> None:
-    """Find, by simulation, each condition's parameter so that it asks about Q questions per episode."""
-    from analysis.calibrate import calibrate_conditions
-    from analysis.sweeps.driving import DrivingSweepConfig
+    """Find, by simulation, each condition's parameter so that it asks about Q questions per drive."""
+    from analysis.calibrate import StudyCondition, calibrate_study
+    from analysis.sweeps.driving import DrivingSweepConfig, expert_config
+    from analysis.teacher import parse_teacher
     from backend.server.protocol.edit import set_condition_parameter
     from backend.server.protocol.loader import load_protocol
     from models.driving.artifact import PRETRAINED_DIR
 
     loaded = load_protocol(protocol)
     library = loaded.protocol.hypotheses
+    try:
+        simulated = expert_config(expert.value, parse_teacher(teacher) if teacher else None)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--teacher") from exc
     simulation = DrivingSweepConfig(  # the protocol's own hypothesis library, as the server draws it
         episodes=episodes,
         n_hypotheses=hypotheses or library.count,
@@ -309,32 +330,28 @@ def calibrate(
         seed=seed,
         duration=int(loaded.protocol.episodes.duration_s),
         model_dir=model_dir or PRETRAINED_DIR,
-        expert=expert.value,  # type: ignore[arg-type]
+        **simulated,
     )
-    text = loaded.text
     every = loaded.protocol.conditions
     unknown = sorted(set(condition or []) - {c.id for c in every})
     if unknown:
         raise typer.BadParameter(f"no condition {', '.join(unknown)} in {protocol}", param_hint="--condition")
     chosen = [(index, c) for index, c in enumerate(every) if not condition or c.id in condition]
-    tolerance_queries = tolerance * target_queries
     block = loaded.protocol.episodes.per_condition if blocks else 1
-
-    def condition_simulation(index: int) -> DrivingSweepConfig:
-        if not blocks:
-            return simulation
-        seeds = tuple(loaded.protocol.seeds_for(index))
-        return dataclasses.replace(simulation, episodes=episodes * block, block_size=block, scenario_seeds=seeds)
-
-    jobs = [
-        (c.method, c.beta, target_queries, condition_simulation(index), iterations, tolerance_queries)
-        for index, c in chosen
-    ]
-    results = calibrate_conditions(jobs, workers)
+    if block > 1:
+        typer.echo(f"simulating whole blocks: {episodes} participants x {block} drives per condition, belief carried")
+    else:
+        typer.echo(f"simulating {episodes} drives per tried value, each from the prior")
+    typer.echo(f"teacher: {simulation.teacher.describe()} (true tasks: {simulation.tasks})")
+    study = [StudyCondition(c.id, c.method, c.beta, tuple(loaded.protocol.seeds_for(i))) for i, c in chosen]
+    results = calibrate_study(study, simulation, target_queries, iterations, tolerance, block, workers)
+    text = loaded.text
     for (index, cond), result in zip(chosen, results, strict=True):
         (key,) = cond.parameters
+        positions = ", ".join(f"{q:.1f}" for q in result.by_position)
         typer.echo(
-            f"{cond.id}: {cond.method} {key} = {result.parameter:.6g} -> {result.mean_queries:.2f} queries per episode"
+            f"{cond.id}: {cond.method} {key} = {result.parameter:.6g} -> {result.mean_queries:.2f} queries per drive"
+            + (f" (by drive position: {positions})" if block > 1 else "")
         )
         text = set_condition_parameter(text, index, key, result.parameter)
     if not dry_run:

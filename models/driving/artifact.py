@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -21,8 +22,19 @@ from models.artifacts import read_manifest as read_artifact_manifest
 from models.mlp import DenseLayer, TaskConditionedMLP
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained" / "driving"
+PEOPLE_DIR = Path(__file__).resolve().parents[1] / "pretrained" / "driving_people"
+"""The people model: an independent network that simulated people answer by (analysis.teacher), never the robot's."""
 WEIGHTS_FILE = "q_network.npz"
 HINT = "driving Q-library (run `interject train driving`)"
+Role = Literal["robot", "people"]
+ROLES: tuple[Role, ...] = ("robot", "people")
+"""What a network is for: the robot's library of task hypotheses, or the model simulated people answer by. A
+manifest without a role is a robot library (every artifact before the people model)."""
+
+
+class WrongRoleError(ArtifactError):
+    """A network was loaded for a role its manifest does not give it (the people model as the robot's library)."""
+
 
 #: the observation of InterjectHighwayEnv(conditioned=True): Kinematics 5 x 5, then the task, then the command
 KINEMATICS_SIZE = PAPER_CONFIG["observation"]["vehicles_count"] * len(PAPER_CONFIG["observation"]["features"])
@@ -30,10 +42,14 @@ TASK_START = KINEMATICS_SIZE
 PACKAGES = ("numpy", "torch", "stable-baselines3", "gymnasium", "highway-env", "interject")
 
 
-def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict, prior: TaskPrior) -> Path:
+def export_network(
+    network: TaskConditionedMLP, out_dir: Path, training: dict, prior: TaskPrior, role: Role = "robot"
+) -> Path:
     """Write the weights and a fresh manifest (evaluation figures of an older manifest are dropped, since
-    they described other weights); ``prior`` is the task prior the network was trained on. Returns the
-    manifest path."""
+    they described other weights); ``prior`` is the task prior the network was trained on and ``role`` what
+    it is for. Returns the manifest path."""
+    if role not in ROLES:
+        raise ValueError(f"unknown role {role!r}; one of {', '.join(ROLES)}")
     out_dir.mkdir(parents=True, exist_ok=True)
     weights_path = out_dir / WEIGHTS_FILE
     arrays = {}
@@ -42,7 +58,8 @@ def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict, p
         arrays[f"bias_{k}"] = layer.bias
     write_npz(weights_path, arrays)
     manifest = {
-        "name": "interject driving task-conditioned DQN",
+        "name": "interject driving task-conditioned DQN" + (" (people model)" if role == "people" else ""),
+        "role": role,
         "weights": WEIGHTS_FILE,
         "sha256": sha256_of(weights_path),
         "layers": [list(layer.weight.shape) for layer in network.layers],
@@ -62,14 +79,19 @@ def export_network(network: TaskConditionedMLP, out_dir: Path, training: dict, p
     return manifest_path
 
 
-def read_manifest(directory: Path = PRETRAINED_DIR) -> dict:
-    """The manifest of an artifact folder."""
-    return read_artifact_manifest(directory, HINT)
+def read_manifest(directory: Path = PRETRAINED_DIR, role: Role = "robot") -> dict:
+    """The manifest of an artifact folder, refused unless the network is for ``role``: the server, the sweeps
+    and every robot library read with the default, so the people model can never become the robot's."""
+    manifest = read_artifact_manifest(directory, HINT)
+    found = manifest.get("role", "robot")
+    if found != role:
+        raise WrongRoleError(f"{directory} holds a {found} network, not a {role} network")
+    return manifest
 
 
-def load_network(directory: Path = PRETRAINED_DIR) -> TaskConditionedMLP:
-    """The shipped network, after checking its sha256 against the manifest."""
-    manifest = read_manifest(directory)
+def load_network(directory: Path = PRETRAINED_DIR, role: Role = "robot") -> TaskConditionedMLP:
+    """The network for ``role`` (:func:`read_manifest`), after checking its sha256 against the manifest."""
+    manifest = read_manifest(directory, role)
     weights_path = verified_weights(directory, manifest)
     with np.load(weights_path) as archive:
         count = len(manifest["layers"])
@@ -80,10 +102,10 @@ def load_network(directory: Path = PRETRAINED_DIR) -> TaskConditionedMLP:
     return TaskConditionedMLP(layers, start, stop - start)
 
 
-def load_task_prior(directory: Path = PRETRAINED_DIR) -> TaskPrior:
+def load_task_prior(directory: Path = PRETRAINED_DIR, role: Role = "robot") -> TaskPrior:
     """The task prior an artifact's network was trained on: hypotheses for it must be drawn from (and encoded
     with) this prior."""
-    return task_prior(read_manifest(directory)["env_config"]["task_prior"])
+    return task_prior(read_manifest(directory, role)["env_config"]["task_prior"])
 
 
 def network_from_checkpoint(model_zip: Path) -> TaskConditionedMLP:

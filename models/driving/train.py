@@ -26,6 +26,7 @@ import numpy as np
 
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DEFAULT_PRIOR, task_prior
+from models.driving.artifact import Role
 
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_BUFFER = "replay_buffer.pkl"
@@ -328,8 +329,8 @@ def train(config: TrainConfig):
     return model
 
 
-def export_checkpoint(checkpoint_dir: Path, out_dir: Path) -> Path:
-    """Export the checkpoint's Q-network as the shipped artifact (weights and manifest)."""
+def export_checkpoint(checkpoint_dir: Path, out_dir: Path, role: Role = "robot") -> Path:
+    """Export the checkpoint's Q-network as the shipped artifact (weights and manifest) for ``role``."""
     from models.driving.artifact import export_network, network_from_checkpoint
 
     state = read_state(checkpoint_dir)
@@ -339,4 +340,4 @@ def export_checkpoint(checkpoint_dir: Path, out_dir: Path) -> Path:
     training["segments"] = state.get("segments") or [{"from_steps": 0, "n_envs": state["n_envs"]}]
     training["last_episodes"] = state["history"][-1] if state["history"] else None
     network = network_from_checkpoint(checkpoint_dir / CHECKPOINT_MODEL)
-    return export_network(network, out_dir, training, task_prior(state["task_prior"]))
+    return export_network(network, out_dir, training, task_prior(state["task_prior"]), role)

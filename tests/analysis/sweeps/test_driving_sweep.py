@@ -17,9 +17,11 @@ from analysis.sweeps.driving import (
     DRIVING_CSV_COLUMNS,
     NEVER_QUERY,
     DrivingSweepConfig,
+    expert_config,
     run_driving_point,
     write_driving_csv,
 )
+from analysis.teacher import Teacher
 from tests.devmodel import export_development_network
 
 
@@ -124,7 +126,7 @@ def test_bot_expert_draws_persona_tasks_and_answers_by_the_previews_outcomes(dev
     prior = load_task_prior(dev_model_dir)
     assert persona_task(np.random.default_rng(5), prior) == draw_persona(np.random.default_rng(5)).task
 
-    cfg = config(dev_model_dir, expert="bot", beta=1e6)  # a near-deterministic bot
+    cfg = config(dev_model_dir, **expert_config("bot", Teacher(beta=1e6)), beta=1e6)  # a near-deterministic bot
     network = load_network(dev_model_dir)
     env = InterjectHighwayEnv(config={"duration": cfg.duration, "task_prior": prior.name}, fast=True, conditioned=True)
     agent = OnlineAgent(
@@ -219,7 +221,7 @@ def test_blocks_keep_the_task_and_the_belief_across_their_drives(dev_model_dir, 
 
     monkeypatch.setattr(OnlineAgent, "reset", recording_agent_reset)
     monkeypatch.setattr(InterjectHighwayEnv, "reset", recording_env_reset)
-    blocks = config(dev_model_dir, episodes=4, block_size=2, scenario_seeds=(7, 8), expert="bot")
+    blocks = config(dev_model_dir, episodes=4, block_size=2, scenario_seeds=(7, 8), **expert_config("bot"))
     run_driving_point(blocks, "random", 1.0)
     assert resets == [False, True, False, True]  # the belief carries over within a block only
     assert tasks[0] == tasks[1] != tasks[2] == tasks[3]  # one participant per block
