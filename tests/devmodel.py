@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.envs.tasks import DEFAULT_PRIOR, ENCODING_SIZE
-from models.driving.artifact import TASK_START, export_network
+from models.driving.artifact import TASK_START, Role, export_network
 from models.mlp import DenseLayer, TaskConditionedMLP
 
 INPUT_SIZE = TASK_START + ENCODING_SIZE + 3
@@ -35,8 +35,9 @@ def development_network(seed: int = 0, hidden: int = 32) -> TaskConditionedMLP:
     return TaskConditionedMLP(layers, TASK_START, ENCODING_SIZE)
 
 
-def export_development_network(out_dir: Path, seed: int = 0, hidden: int = 32) -> Path:
-    """Write the development network as an artifact folder (what INTERJECT_MODEL_DIR points at in tests)."""
+def export_development_network(out_dir: Path, seed: int = 0, hidden: int = 32, role: Role = "robot") -> Path:
+    """Write the development network as an artifact folder (what INTERJECT_MODEL_DIR points at in tests);
+    ``role="people"`` makes it a development people model."""
     training = {"development": True, "seed": seed, "hidden": hidden, "note": "random weights, tests only"}
-    export_network(development_network(seed, hidden), out_dir, training, DEFAULT_PRIOR)
+    export_network(development_network(seed, hidden), out_dir, training, DEFAULT_PRIOR, role)
     return out_dir
