@@ -17,11 +17,12 @@ from typing import Any
 import httpx
 import numpy as np
 
-from analysis.bots.choice import Outcome, Side, choose_side
+from analysis.bots.choice import Outcome, Side
 from analysis.bots.client import ServerError, StudyClient
 from analysis.bots.likert import EpisodeLog, rate_block
 from analysis.bots.persona import GENDERS, Persona, draw_persona
 from analysis.bots.stream import DriveInterruptedError, DriveRecord, DriveRefusedError, drive
+from analysis.teacher import Teacher
 
 ATTENTION_CHECK_ITEM_ID = "attention_check"
 LIKERT_LABELS = (
@@ -41,10 +42,19 @@ class BotSettings:
     base_url: str
     slug: str
     seed: int = 0
-    beta: float = 10.0
-    think_s: tuple[float, float] = (0.2, 0.8)
-    """Range of the uniform time a bot takes to answer a query once both previews are in [s]."""
+    teacher: Teacher = field(default_factory=Teacher)
+    """How the bots answer: an ``outcome`` teacher (the queries show each option's outcome, not its clip's
+    sub-steps or the state, so other answer models and myopia are for the offline simulations)."""
+    answer_time_scale: float = 0.2
+    """Fraction of the teacher's response time a bot waits before answering (synthetic participants may be
+    streamed faster than real time; 1 is real time)."""
     max_interruptions: int = 20
+
+    def __post_init__(self) -> None:
+        if self.teacher.answer_model != "outcome" or self.teacher.myopia is not None:
+            raise ValueError("bots answer by the outcomes a query shows: an outcome teacher without myopia")
+        if self.answer_time_scale < 0:
+            raise ValueError("answer_time_scale must be >= 0")
 
 
 @dataclass
@@ -143,9 +153,14 @@ class Bot:
 
         async def choose(query: dict[str, Any]) -> Side:
             rng = self._rng("query", episode_id, query["query_id"])
-            await asyncio.sleep(float(rng.uniform(*self.settings.think_s)))
+            teacher = self.settings.teacher
+            await asyncio.sleep(teacher.response_time.sample(rng) * self.settings.answer_time_scale)
             left, right = (Outcome.from_message(query[side]["outcome"]) for side in ("left", "right"))
-            return choose_side(left, right, self.persona.task, self.settings.beta, rng)
+            utilities = (
+                teacher.clip_utility([left], self.persona.task),
+                teacher.clip_utility([right], self.persona.task),
+            )
+            return "left" if teacher.prefers_first(*utilities, rng) else "right"
 
         await drive(self.settings.base_url, episode_id, token, choose, record)
 

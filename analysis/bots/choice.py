@@ -10,9 +10,9 @@ speed, crashed; docs/server.md). The bot scores an outcome with the reward parts
 
 (the speed is the car's speed at the clip's end, taken as its forward speed: the heading is near zero
 there). The parts the outcome does not determine count zero for both options: following distance (gap taken
-as infinite), lane-change and acceleration-change penalties. Then it picks the left option with the
-Boltzmann probability of Eq. 1, ``P(left) = 1 / (1 + exp(-beta (U_left - U_right)))``
-(:func:`backend.querying.human.preference_probability`).
+as infinite), lane-change and acceleration-change penalties. A :class:`analysis.teacher.Teacher` then
+answers over the two utilities: Boltzmann by Eq. 1, ``P(left) = 1 / (1 + exp(-beta (U_left - U_right)))``,
+with whatever imperfections it has.
 """
 
 from __future__ import annotations
@@ -21,11 +21,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
-
 from backend.envs.highway import RewardFeatures, task_reward
 from backend.envs.tasks import DrivingTask
-from backend.querying.human import preference_probability
 
 Side = Literal["left", "right"]
 
@@ -55,13 +52,3 @@ def outcome_utility(outcome: Outcome, task: DrivingTask) -> float:
         on_road=1.0,
     )
     return task_reward(features, task, normalize=False)
-
-
-def left_probability(left: Outcome, right: Outcome, task: DrivingTask, beta: float) -> float:
-    """Boltzmann probability (Eq. 1) that the bot prefers the left option."""
-    return float(preference_probability(outcome_utility(left, task), outcome_utility(right, task), beta))
-
-
-def choose_side(left: Outcome, right: Outcome, task: DrivingTask, beta: float, rng: np.random.Generator) -> Side:
-    """One Boltzmann draw between the two options."""
-    return "left" if rng.random() < left_probability(left, right, task, beta) else "right"

@@ -29,7 +29,16 @@ def bots(
     url: Annotated[str, typer.Option(help="Base URL of the running study server, e.g. http://127.0.0.1:8000.")],
     study: Annotated[str, typer.Option(help="Study slug.")],
     n: Annotated[int, typer.Option("-n", help="Number of simulated participants.")] = 2,
-    beta: Annotated[float, typer.Option(help="Rationality of the bots' Boltzmann answers (Eq. 1).")] = 10.0,
+    teacher: Annotated[
+        str,
+        typer.Option(
+            help="How the bots answer, as key=value pairs (analysis.teacher.parse_teacher): beta, mistake, "
+            "indifference, rt_median, rt_sigma; e.g. 'beta=5,mistake=0.1'. Default: beta 10, no mistakes.",
+        ),
+    ] = "",
+    answer_time_scale: Annotated[
+        float, typer.Option(help="Fraction of the teacher's response times the bots wait (1 = real time).")
+    ] = 0.2,
     concurrency: Annotated[int, typer.Option(help="Bots taking part at the same time.")] = 2,
     seed: Annotated[int, typer.Option(help="Seed of the bots' personas, answers and noise.")] = 0,
     admin_token: Annotated[
@@ -43,9 +52,19 @@ def bots(
     import asyncio
 
     from analysis.bots import BotSettings, run_bots, summary_lines
+    from analysis.teacher import parse_teacher
 
     token = admin_token or _local_admin_token()
-    settings = BotSettings(base_url=url.rstrip("/"), slug=study, seed=seed, beta=beta)
+    try:
+        settings = BotSettings(
+            base_url=url.rstrip("/"),
+            slug=study,
+            seed=seed,
+            teacher=parse_teacher(teacher),
+            answer_time_scale=answer_time_scale,
+        )
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--teacher") from exc
     results = asyncio.run(run_bots(settings, n, token, concurrency, state))
     for line in summary_lines(results):
         typer.echo(line)

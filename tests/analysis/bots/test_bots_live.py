@@ -91,7 +91,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
 
 
 def _settings(server: LiveServer, seed: int) -> BotSettings:
-    return BotSettings(base_url=server.url, slug="bots", seed=seed, beta=10.0, think_s=(0.05, 0.2))
+    return BotSettings(base_url=server.url, slug="bots", seed=seed, answer_time_scale=0.04)
 
 
 def _stored_answers(server: LiveServer, participant_ids: set[str]) -> Counter:

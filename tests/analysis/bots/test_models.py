@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from analysis.bots.bot import _attention_answer
-from analysis.bots.choice import Outcome, choose_side, left_probability, outcome_utility
+from analysis.bots.choice import Outcome, outcome_utility
 from analysis.bots.client import PROTOCOL_VERSION, parse_frame
 from analysis.bots.likert import EpisodeLog, Question, latent_scores, likert_answer, rate_block
 from analysis.bots.persona import Persona, draw_persona
+from analysis.teacher import Teacher
 from backend.envs.tasks import StatedPreferences, task_from_preferences
 from backend.server.ws.messages import PROTOCOL_VERSION as SERVER_PROTOCOL_VERSION
 from backend.server.ws.messages import FrameHeader, FrameKind
@@ -39,6 +40,11 @@ def test_the_utility_is_the_literal_reward_parts_the_outcome_determines():
     assert outcome_utility(crashed, task) == pytest.approx(-1 + 1.0 + 0.325, abs=1e-12)
 
 
+def left_probability(left: Outcome, right: Outcome, task, beta: float) -> float:
+    """A bot's probability of answering "left" (a perfect outcome teacher at ``beta``)."""
+    return Teacher(beta=beta).probability_first(outcome_utility(left, task), outcome_utility(right, task))
+
+
 def test_the_boltzmann_choice_follows_eq_1_and_the_stated_priority():
     in_lane_slow = Outcome(lane=1, speed_m_s=20.0, crashed=False)
     off_lane_fast = Outcome(lane=3, speed_m_s=25.0, crashed=False)  # two lanes off: more than 5 m/s for a lane bot
@@ -51,10 +57,6 @@ def test_the_boltzmann_choice_follows_eq_1_and_the_stated_priority():
     assert left_probability(in_lane_slow, off_lane_fast, LANE_BOT.task, beta) > 0.5  # lane matters more
     assert left_probability(in_lane_slow, off_lane_fast, SPEED_BOT.task, beta) < 0.5  # speed matters more
     assert left_probability(in_lane_slow, in_lane_slow, LANE_BOT.task, beta) == 0.5
-    rng = np.random.default_rng(0)
-    p = left_probability(in_lane_slow, off_lane_fast, LANE_BOT.task, beta)
-    draws = [choose_side(in_lane_slow, off_lane_fast, LANE_BOT.task, beta, rng) for _ in range(4000)]
-    assert draws.count("left") / 4000 == pytest.approx(p, abs=0.03)
     crash = Outcome(lane=1, speed_m_s=25.0, crashed=True)
     assert left_probability(crash, off_lane_fast, LANE_BOT.task, 50.0) < 1e-6  # nobody rational picks a crash
 
