@@ -155,7 +155,12 @@ def test_bot_expert_draws_persona_tasks_and_answers_by_the_previews_outcomes(dev
 # -- the committed sweep (analysis/results/driving/README.md has the command) -----------------------------------
 
 RESULTS = Path(__file__).resolve().parents[3] / "analysis" / "results" / "driving"
-PAPER_PROTOCOL = RESULTS.parents[2] / "study_protocols" / "paper_driving_study.yaml"
+#: The paper protocol's EVOI threshold when the sweep ran (calibrated drive by drive; the grid is
+#: c x {1/25, 1/5, 1, 5, 25}); analysis/results/driving/README.md.
+SWEEP_CALIBRATED_C = 0.005233
+#: Drives of the calibrated row that CI regenerates (ci_subset): the first ones, which are the same drives
+#: at any number of episodes (each episode's tasks, traffic and answers come from its own index).
+CI_DRIVES = 5
 
 
 def committed_rows() -> list[dict[str, str]]:
@@ -164,12 +169,45 @@ def committed_rows() -> list[dict[str, str]]:
 
 
 def calibrated_evoi_row(rows: list[dict[str, str]]) -> dict[str, str]:
-    """The EVOI row at the paper protocol's calibrated c (the grid is c x {1/25, 1/5, 1, 5, 25})."""
-    from backend.server.protocol.loader import load_protocol
-
-    (ours,) = [c for c in load_protocol(PAPER_PROTOCOL).protocol.conditions if c.method == "evoi"]
-    (row,) = [r for r in rows if r["method"] == "evoi" and float(r["param"]) == pytest.approx(ours.parameter, rel=1e-3)]
+    """The EVOI row at the calibrated c of the sweep (:data:`SWEEP_CALIBRATED_C`)."""
+    (row,) = [r for r in rows if r["method"] == "evoi" and float(r["param"]) == pytest.approx(SWEEP_CALIBRATED_C)]
     return row
+
+
+def committed_drives() -> list[dict[str, str]]:
+    """The calibrated EVOI row's drives, one row each (analysis/results/driving/calibrated_evoi_episodes.csv)."""
+    with (RESULTS / "calibrated_evoi_episodes.csv").open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_the_committed_drives_are_the_calibrated_rows():
+    row, drives = calibrated_evoi_row(committed_rows()), committed_drives()
+    assert [int(d["episode"]) for d in drives] == list(range(int(row["episodes"])))
+    assert {float(d["param"]) for d in drives} == {float(row["param"])}
+    assert np.mean([float(d["score"]) for d in drives]) == pytest.approx(float(row["mean_score"]), abs=1e-4)
+    assert np.mean([int(d["queries"]) for d in drives]) == pytest.approx(float(row["mean_queries"]), abs=1e-4)
+    assert np.mean([int(d["crashed"]) for d in drives]) == pytest.approx(float(row["crash_rate"]), abs=1e-4)
+
+
+@pytest.mark.expensive
+@pytest.mark.ci_subset
+def test_the_calibrated_evoi_rows_first_drives_regenerate():
+    # The committed row's regeneration at its smallest size: the same first drives, question for question. Another
+    # CPU's BLAS kernel may round a near-tie of two actions the other way and change one drive from there on, so
+    # one of the five may differ; a broken road, network or strategy changes them all.
+    from models.driving.artifact import PRETRAINED_DIR
+
+    expected = committed_drives()[:CI_DRIVES]
+    point = run_driving_point(
+        DrivingSweepConfig(model_dir=PRETRAINED_DIR, episodes=CI_DRIVES), "evoi", SWEEP_CALIBRATED_C
+    )
+    same = [
+        (drive.queries, int(drive.crashed), drive.steps)
+        == (int(row["queries"]), int(row["crashed"]), int(row["steps"]))
+        and drive.score == pytest.approx(float(row["score"]), abs=1e-3)
+        for drive, row in zip(point.episodes, expected, strict=True)
+    ]
+    assert sum(same) >= CI_DRIVES - 1, same
 
 
 def test_the_committed_sweep_has_evois_frontier_above_both_baselines():
