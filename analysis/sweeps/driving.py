@@ -118,6 +118,12 @@ class DrivingEpisode:
     crashed: bool
     steps: int
     repetitive: int  # decision steps asking the previous step's question again (analysis.metrics)
+    lane_adherence: float = 0.0
+    """Share of policy steps that end in the true task's preferred lane."""
+    speed_nonadherence: float = 0.0
+    """|mean speed - desired speed| / desired speed over the policy steps (the paper's measure, as a fraction)."""
+    priority: str = ""
+    """The persona's stated priority (``lane`` or ``speed``) for persona tasks; empty for prior tasks."""
 
 
 @cache
@@ -209,7 +215,8 @@ def run_driving_episode(
     task_rng = episode_streams(config.seed, block)[0]
     _, expert_rng, strategy_rng = episode_streams(config.seed, episode)
     prior = _prior(config.model_dir)
-    true_task = persona_task(task_rng, prior) if config.tasks == "persona" else sample_task(task_rng, prior)
+    persona = draw_persona(task_rng) if config.tasks == "persona" else None
+    true_task = persona.task_under(prior) if persona is not None else sample_task(task_rng, prior)
     if config.scenario_seeds:
         traffic_seed = config.scenario_seeds[position % len(config.scenario_seeds)]
     else:  # the block's stream gives each of its drives its own traffic
@@ -220,6 +227,8 @@ def run_driving_episode(
     agent.reset(keep_belief=position > 0)
     score, crashed, steps = 0.0, False, 0
     asked: list[tuple[int, int, int]] = []
+    lanes: list[int] = []
+    speeds: list[float] = []
 
     def first_is_chosen(first: int, second: int, obs: np.ndarray) -> bool:
         return config.teacher.prefers_first(*utilities.pair(env, obs, first, second), expert_rng)
@@ -236,9 +245,20 @@ def run_driving_episode(
         obs, reward, terminated, truncated, info = env.step(int(decision.action))
         score += float(reward)
         steps += 1
+        lanes.append(int(env.vehicle.lane_index[2]))
+        speeds.append(float(env.vehicle.speed))
         if terminated or truncated:
             crashed = bool(info.get("crashed", False))
-            return DrivingEpisode(score, agent.n_queries, crashed, steps, repetitive_steps(asked))
+            return DrivingEpisode(
+                score,
+                agent.n_queries,
+                crashed,
+                steps,
+                repetitive_steps(asked),
+                lane_adherence=float(np.mean(np.array(lanes) == true_task.preferred_lane)),
+                speed_nonadherence=abs(float(np.mean(speeds)) - true_task.desired_speed) / true_task.desired_speed,
+                priority=persona.priority if persona is not None else "",
+            )
 
 
 @dataclass(frozen=True)

@@ -359,6 +359,49 @@ def calibrate(
         typer.echo(f"wrote {protocol}")
 
 
+def robustness(
+    protocol: Annotated[Path, typer.Option(help="Calibrated protocol: its conditions, library and seeds.")],
+    out: Annotated[Path, typer.Option(help="Folder for robustness.csv and robustness.png.")],
+    participants: Annotated[int, typer.Option(help="Simulated participants (blocks) per cell.")] = 8,
+    seed: Annotated[int, typer.Option(help="Seed of the participants, traffic, answers and bootstrap.")] = 0,
+    model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
+    workers: Workers = 0,
+) -> None:
+    """Each condition at its calibrated parameter, answered by teachers at 1/2, 1 and 2 times the robot's beta
+    with mistake rates 0, 0.1 and 0.2, on the same drives (analysis.robustness)."""
+    from analysis.robustness import Condition, plot_robustness, robustness_table, teacher_grid
+    from analysis.sweeps.driving import DrivingSweepConfig, expert_config
+    from backend.server.protocol.loader import load_protocol
+    from models.driving.artifact import PRETRAINED_DIR
+
+    loaded = load_protocol(protocol).protocol
+    seeds = {tuple(loaded.seeds_for(index)) for index in range(len(loaded.conditions))}
+    betas = {c.beta for c in loaded.conditions}
+    if len(seeds) != 1 or len(betas) != 1:
+        raise typer.BadParameter("the conditions must share their seeds and beta (drives are compared pairwise)")
+    ((scenario_seeds,), (robot_beta,)) = (seeds, betas)
+    block = loaded.episodes.per_condition
+    simulation = DrivingSweepConfig(
+        episodes=participants * block,
+        n_hypotheses=loaded.hypotheses.count,
+        library_seed=loaded.hypotheses.seed,
+        seed=seed,
+        beta=robot_beta,
+        duration=int(loaded.episodes.duration_s),
+        model_dir=model_dir or PRETRAINED_DIR,
+        block_size=block,
+        scenario_seeds=scenario_seeds,
+        **expert_config("bot"),
+    )
+    conditions = [Condition(c.method, c.parameter) for c in loaded.conditions]
+    table = robustness_table(simulation, conditions, teacher_grid(robot_beta), seed=seed, workers=workers)
+    out.mkdir(parents=True, exist_ok=True)
+    table.to_csv(out / "robustness.csv", index=False, float_format="%.6g")
+    plot_robustness(table, out / "robustness.png")
+    typer.echo(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    typer.echo(f"wrote {out / 'robustness.csv'} and {out / 'robustness.png'}")
+
+
 def bench(
     name: Annotated[str | None, typer.Argument(help="One benchmark to run (default: all).")] = None,
     out_dir: Annotated[Path, typer.Option(help="Folder for the JSON results.")] = Path("var/bench"),
