@@ -46,7 +46,7 @@ fi
 missing="${packages[*]:-}"
 $need_node && missing+=" node>=20.19"
 $need_postgres && missing+=" postgresql-on-127.0.0.1:5432"
-echo "provision: missing:${missing}" >&2
+echo "provision: missing: ${missing# }" >&2
 if $check_only; then
   exit 1
 fi
