@@ -8,6 +8,10 @@ Sources:
   unpacks to (``parquet/<table>.parquet``, else ``csv/<table>.csv``); an export made before a table existed
   (:data:`LATER_TABLES`) loads that table empty.
 
+A database or export from before a column existed gets the column with the value it would have held
+(:func:`with_later_columns`): the episodes of such a study were driven in the fixed scenario order, so each
+drive's ``scenario_index`` is its position ``episode_index``, and every participant's scenario key is 0.
+
 Either way every table comes back with the ``study_slug`` and ``protocol_sha256`` columns the exports stamp on
 every row, so a number computed from it can always be traced to the exact protocol. The analysis talks to
 the database only through SQL: it never imports the server.
@@ -48,6 +52,16 @@ LATER_TABLES = {
         "on_road",
     ),
 }
+
+
+def with_later_columns(name: str, frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` (table ``name``) with the columns added after its source was made, as they would have been
+    stored then (database revision 0007: every block drove its seeds in the listed order)."""
+    if name == "episodes" and "scenario_index" not in frame:
+        frame = frame.assign(scenario_index=frame["episode_index"])
+    if name == "participants" and "scenario_order_index" not in frame:
+        frame = frame.assign(scenario_order_index=0)
+    return frame
 
 
 class StudyDataError(ValueError):
@@ -120,7 +134,7 @@ def _from_database(url: str, slug: str | None) -> StudyData:
             for name in TABLES:
                 sql = _SCOPED_SQL.get(name, _VIA_EPISODE.format(table=name))
                 frame = pd.read_sql(sa.text(sql), connection, params={"sid": int(study["id"])})
-                frame = frame.sort_values(_ORDER[name], kind="stable").reset_index(drop=True)
+                frame = with_later_columns(name, frame.sort_values(_ORDER[name], kind="stable").reset_index(drop=True))
                 frame.insert(0, "protocol_sha256", study["protocol_sha256"])
                 frame.insert(0, "study_slug", study["slug"])
                 tables[name] = frame
@@ -151,7 +165,7 @@ def _from_export(read, names: set[str], slug: str | None) -> StudyData:
             frame = pd.DataFrame(columns=[*STAMPS, *LATER_TABLES[name]])
         else:
             raise StudyDataError(f"the export has no table {name!r}")
-        tables[name] = frame.sort_values(_ORDER[name], kind="stable").reset_index(drop=True)
+        tables[name] = with_later_columns(name, frame.sort_values(_ORDER[name], kind="stable").reset_index(drop=True))
     stamps = tables["participants"][list(STAMPS)].drop_duplicates()
     if len(stamps) > 1:
         raise StudyDataError("the export mixes studies")

@@ -22,6 +22,11 @@ Every measure uses the participant's non-practice, completed episodes of that co
 
 Result: a long DataFrame with columns ``participant, condition, metric, value, synthetic, protocol_sha256``;
 ``synthetic`` marks simulated participants (``interject bots``), so they are never mistaken for people.
+
+:func:`episode_metrics` gives the measures of single drives (all but the Likert items, which rate a block)
+with each drive's position in its block and its scenario, and :func:`by_position` their mean per condition
+and position: how a measure changes over a block's drives. Only where the scenario order varied across
+participants (the protocol's ``episodes.order``) is that a change over the block and not over scenarios.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ import pandas as pd
 from pydantic import ValidationError
 
 from analysis.data import StudyData
+from analysis.stats import mean_se
 from backend.envs.highway import RewardFeatures, task_reward
 from backend.envs.tasks import DrivingTask, StatedPreferences, TaskPrior, task_from_preferences, task_prior
 
@@ -40,6 +46,19 @@ from backend.envs.tasks import DrivingTask, StatedPreferences, TaskPrior, task_f
 PRIOR_BEFORE_RECORDING = "v1"
 LIKERT_ITEMS = ("important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well")
 METRIC_COLUMNS = ("participant", "condition", "metric", "value", "synthetic", "protocol_sha256")
+EPISODE_METRIC_COLUMNS = (
+    "participant",
+    "condition",
+    "episode_id",
+    "block_index",
+    "position",
+    "scenario_index",
+    "seed",
+    "metric",
+    "value",
+    "synthetic",
+    "protocol_sha256",
+)
 
 
 def synthetic_participants(data: StudyData) -> set[str]:
@@ -73,7 +92,17 @@ def study_episodes(data: StudyData) -> pd.DataFrame:
     chosen = episodes[(~episodes["is_practice"].astype(bool)) & (episodes["status"] == "completed")]
     public = data["participants"].set_index("id")["public_id"]
     chosen = chosen.assign(participant=public.reindex(chosen["participant_id"]).to_numpy())
-    columns = ["id", "participant_id", "participant", "condition_id", "block_index", "episode_index", "duration_s"]
+    columns = [
+        "id",
+        "participant_id",
+        "participant",
+        "condition_id",
+        "block_index",
+        "episode_index",
+        "scenario_index",
+        "seed",
+        "duration_s",
+    ]
     return chosen[columns].rename(columns={"id": "episode_id", "condition_id": "condition"})
 
 
@@ -136,30 +165,35 @@ def participant_metrics(data: StudyData) -> pd.DataFrame:
 
 
 def _with_stated_preferences(
-    data: StudyData, episodes: pd.DataFrame, table: str
-) -> Iterator[tuple[str, str, pd.Series, pd.DataFrame]]:
-    """(participant, condition, stated preferences, rows) for each group of ``table``'s rows of ``episodes``;
-    participants who stated no preferences are left out."""
+    data: StudyData, episodes: pd.DataFrame, table: str, by: tuple[str, ...] = ("participant", "condition")
+) -> Iterator[tuple[tuple[object, ...], pd.Series, pd.DataFrame]]:
+    """(key, stated preferences, rows) for each group by ``by`` (columns of ``episodes``, the participant's
+    first) of ``table``'s rows of ``episodes``; participants who stated no preferences are left out."""
     preferences = stated_preferences(data).set_index("participant")
-    rows = data[table].merge(episodes[["episode_id", "participant", "condition"]], on="episode_id")
-    for (participant, condition), group in rows.groupby(["participant", "condition"], sort=True):
-        if participant in preferences.index:
-            yield participant, condition, preferences.loc[participant], group
+    rows = data[table].merge(episodes[list(dict.fromkeys(("episode_id", "participant", *by)))], on="episode_id")
+    for key, group in rows.groupby(list(by), sort=True):
+        if key[0] in preferences.index:
+            yield key, preferences.loc[key[0]], group
+
+
+def _adherence(stated: pd.Series, frames: pd.DataFrame) -> list[tuple[str, float]]:
+    """The adherence measure of the stated priority over ``frames`` (ego frames), as (metric, value)."""
+    if stated["priority"] == "speed" and np.isfinite(stated["preferred_speed_m_s"]):
+        preferred = float(stated["preferred_speed_m_s"])
+        mean_speed = float(frames["speed_m_s"].mean())
+        return [("speed_non_adherence_percent", 100.0 * abs(mean_speed - preferred) / preferred)]
+    if stated["priority"] == "lane" and np.isfinite(stated["preferred_lane"]):
+        in_lane = frames["lane_index"].to_numpy() == int(stated["preferred_lane"])
+        return [("lane_adherence", float(in_lane.mean()))]
+    return []
 
 
 def _adherence_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
-    rows = []
-    for participant, condition, stated, group in _with_stated_preferences(data, episodes, "ego_frames"):
-        if stated["priority"] == "speed" and np.isfinite(stated["preferred_speed_m_s"]):
-            preferred = float(stated["preferred_speed_m_s"])
-            mean_speed = float(group["speed_m_s"].mean())
-            rows.append(
-                (participant, condition, "speed_non_adherence_percent", 100.0 * abs(mean_speed - preferred) / preferred)
-            )
-        if stated["priority"] == "lane" and np.isfinite(stated["preferred_lane"]):
-            in_lane = group["lane_index"].to_numpy() == int(stated["preferred_lane"])
-            rows.append((participant, condition, "lane_adherence", float(in_lane.mean())))
-    return rows
+    return [
+        (participant, condition, metric, value)
+        for (participant, condition), stated, group in _with_stated_preferences(data, episodes, "ego_frames")
+        for metric, value in _adherence(stated, group)
+    ]
 
 
 class MixedPriorsError(ValueError):
@@ -219,7 +253,7 @@ def episode_return(steps: pd.DataFrame, task: DrivingTask) -> float:
 def _return_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
     rows = []
     prior = study_prior(data)
-    for participant, condition, stated, group in _with_stated_preferences(data, episodes, "step_features"):
+    for (participant, condition), stated, group in _with_stated_preferences(data, episodes, "step_features"):
         task = stated_task(stated, prior)
         if task is None:
             continue
@@ -239,3 +273,54 @@ def _likert_rows(data: StudyData) -> list[tuple[str, str, str, float]]:
         (row.participant, row.condition_id, row.item_id, float(row.value_number))
         for row in merged.itertuples(index=False)
     ]
+
+
+def episode_metrics(data: StudyData) -> pd.DataFrame:
+    """The measures of every completed, non-practice drive, one row per drive and measure (long form).
+
+    Per drive: ``queries`` (questions shown), ``repetitive``, ``crash_rate`` (1 if it crashed, else 0),
+    ``return_stated`` and the adherence of the stated priority (``speed_non_adherence_percent`` or
+    ``lane_adherence`` over the drive's frames), each as the module docstring defines it, for the same
+    participants. Columns :data:`EPISODE_METRIC_COLUMNS`: ``position`` is the drive's place in its block
+    (1 = first, ``episodes.episode_index + 1``), ``scenario_index`` the index of its seed in the block's seed
+    list and ``seed`` the seed.
+    """
+    episodes = study_episodes(data)
+    per_episode = _per_episode(data, episodes)
+    rows: list[tuple[int, str, float]] = []
+    for row in per_episode.itertuples(index=False):
+        rows += [
+            (row.episode_id, "queries", float(row.queries)),
+            (row.episode_id, "repetitive", float(row.repetitive)),
+            (row.episode_id, "crash_rate", float(row.crashed)),
+        ]
+    by_episode = ("participant", "episode_id")
+    for (_, episode_id), stated, frames in _with_stated_preferences(data, episodes, "ego_frames", by_episode):
+        rows += [(episode_id, metric, value) for metric, value in _adherence(stated, frames)]
+    prior = study_prior(data)
+    for (_, episode_id), stated, steps in _with_stated_preferences(data, episodes, "step_features", by_episode):
+        task = stated_task(stated, prior)
+        if task is not None:
+            rows.append((episode_id, "return_stated", episode_return(steps, task)))
+    values = pd.DataFrame(rows, columns=["episode_id", "metric", "value"])
+    described = episodes.assign(position=episodes["episode_index"] + 1)
+    columns = ["episode_id", "participant", "condition", "block_index", "position", "scenario_index", "seed"]
+    frame = described[columns].merge(values, on="episode_id")
+    frame["synthetic"] = frame["participant"].isin(synthetic_participants(data))
+    frame["protocol_sha256"] = data.protocol_sha256
+    frame = frame.sort_values(["metric", "condition", "participant", "position"], kind="stable")
+    return frame[list(EPISODE_METRIC_COLUMNS)].reset_index(drop=True)
+
+
+def by_position(drives: pd.DataFrame, by: str = "position") -> pd.DataFrame:
+    """Mean ± SE of each measure per condition and drive position (or ``by`` another column of
+    :func:`episode_metrics`, e.g. ``seed`` for the means by scenario).
+
+    Columns ``condition, <by>, metric, n, mean, se``: ``n`` drives (one per participant, who drives each
+    position of a condition's block once), SE with ddof = 1 (:func:`analysis.stats.mean_se`).
+    """
+    rows = []
+    for (condition, key, metric), group in drives.groupby(["condition", by, "metric"], sort=True):
+        mean, se = mean_se(group["value"].to_numpy())
+        rows.append((condition, key, metric, int(group["value"].notna().sum()), mean, se))
+    return pd.DataFrame(rows, columns=["condition", by, "metric", "n", "mean", "se"])

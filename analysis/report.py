@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.data import StudyData, load_study
-from analysis.metrics import participant_metrics, study_episodes
+from analysis.metrics import by_position, episode_metrics, participant_metrics, study_episodes
 from analysis.table1 import TABLE1_COLUMNS, Table1, build_table1, to_csv, to_latex, to_markdown
 
 METHOD_LABELS = {"evoi": "Ours", "uncertainty": "Uncertainty", "random": "Random"}
@@ -110,7 +110,63 @@ def _plot_response_times(data: StudyData, labels: dict[str, str], order: list[st
     plt.close(fig)
 
 
-def _html(data: StudyData, table: Table1, labels: dict[str, str], markdown: str, metrics_note: pd.DataFrame) -> str:
+def position_table(positions: pd.DataFrame, order: list[str], labels: dict[str, str]) -> pd.DataFrame:
+    """:func:`analysis.metrics.by_position` wide: a row per (measure, condition), a column per drive position,
+    cells "mean ± SE" in Table I's number format."""
+    rows = []
+    for column in TABLE1_COLUMNS:
+        of_metric = positions[positions["metric"] == column.metric]
+        for condition in order:
+            cells = of_metric[of_metric["condition"] == condition].set_index("position")
+            if cells.empty:
+                continue
+            row = {"measure": column.header, "method": labels[condition]}
+            row |= {
+                f"drive {position}": f"{cell['mean']:.{column.digits}f} ± {cell['se']:.{column.digits}f}"
+                for position, cell in cells.iterrows()
+            }
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def scenario_counts(drives: pd.DataFrame, order: list[str], labels: dict[str, str]) -> pd.DataFrame:
+    """Drives per condition, scenario (seed) and position: how balanced the study's scenario order was."""
+    counted = drives.drop_duplicates("episode_id")
+    table = pd.crosstab([counted["condition"], counted["seed"]], counted["position"])
+    table = table.reindex([c for c in order if c in table.index.get_level_values(0)], level=0)
+    table.columns = [f"drive {position}" for position in table.columns]
+    table = table.reset_index()
+    return table.assign(condition=table["condition"].map(labels)).rename(columns={"condition": "method"})
+
+
+def _order_note(drives: pd.DataFrame) -> str:
+    if (drives["scenario_index"] == drives["position"] - 1).all():
+        return (
+            "Every block drove its scenarios in the listed order (fixed): drive position and scenario are the "
+            "same thing here, so a change over the positions may as well be a difference between scenarios."
+        )
+    return "The scenario order varied across participants (counts below), so position and scenario are apart."
+
+
+def _positions_html(drives: pd.DataFrame, positions: pd.DataFrame, order: list[str], labels: dict[str, str]) -> str:
+    if drives.empty:
+        return "<p>No completed drives.</p>"
+    return (
+        f"<p>{html.escape(_order_note(drives))}</p>\n"
+        f"{position_table(positions, order, labels).to_html(index=False)}\n"
+        "<h3>Drives per scenario and position</h3>\n"
+        f"{scenario_counts(drives, order, labels).to_html(index=False)}"
+    )
+
+
+def _html(
+    data: StudyData,
+    table: Table1,
+    labels: dict[str, str],
+    markdown: str,
+    metrics_note: pd.DataFrame,
+    positions_html: str,
+) -> str:
     summary_rows = table.summary.assign(condition=table.summary["condition"].map(labels))
     tests = table.tests.copy()
     if not tests.empty:
@@ -131,6 +187,10 @@ bold: best up to significance (paired Wilcoxon signed-rank, Holm-adjusted within
 <h2>Pairwise tests</h2>
 {tests.to_html(index=False, float_format=lambda v: f"{v:.4g}") if not tests.empty else "<p>No tests.</p>"}
 <h2>Measures by condition</h2><img src="metrics.png" alt="Mean and standard error of every measure per condition">
+<h2>Measures by drive position in the block</h2>
+<p>Mean ± standard error over participants of each drive's measure, by the drive's position in its block
+(<code>by_position.csv</code>).</p>
+{positions_html}
 <h2>Questions over time within an episode</h2><img src="queries_over_time.png" alt="Questions per episode over time">
 <h2>Time to answer</h2><img src="response_times.png" alt="Response times per condition">
 </body></html>
@@ -154,8 +214,11 @@ def write_report(source: str | Path, out: Path, slug: str | None = None, real_on
     data = load_study(source, slug)
     order, labels = condition_labels(data)
     metrics = participant_metrics(data)
+    drives = episode_metrics(data)
     if real_only:
         metrics = metrics[~metrics["synthetic"]].reset_index(drop=True)
+        drives = drives[~drives["synthetic"]].reset_index(drop=True)
+    positions = by_position(drives)
     table = build_table1(metrics, order)
     out.mkdir(parents=True, exist_ok=True)
     markdown = synthetic_notice(metrics) + to_markdown(table, labels)
@@ -165,6 +228,7 @@ def write_report(source: str | Path, out: Path, slug: str | None = None, real_on
         "table1.csv": to_csv(table),
         "tests.csv": table.tests.to_csv(index=False, float_format="%.6g"),
         "metrics.csv": metrics.to_csv(index=False, float_format="%.6f"),
+        "by_position.csv": positions.to_csv(index=False, float_format="%.6f"),
     }
     written = []
     for name, text in files.items():
@@ -173,6 +237,7 @@ def write_report(source: str | Path, out: Path, slug: str | None = None, real_on
     _plot_metrics(table, labels, out / "metrics.png")
     _plot_query_times(data, labels, order, out / "queries_over_time.png")
     _plot_response_times(data, labels, order, out / "response_times.png")
-    (out / "report.html").write_text(_html(data, table, labels, markdown, metrics))
+    positions_html = _positions_html(drives, positions, order, labels)
+    (out / "report.html").write_text(_html(data, table, labels, markdown, metrics, positions_html))
     written += [out / n for n in ("metrics.png", "queries_over_time.png", "response_times.png", "report.html")]
     return Report(table, written)

@@ -1,10 +1,13 @@
-"""Counterbalancing: which order of the conditions a new participant gets.
+"""Counterbalancing: which order of the conditions, and which row of the scenario order, a new participant gets.
 
 The design is a list of orders (all permutations, or the rows of a Williams balanced Latin square). A
 new participant gets the order with the fewest participants who completed it or are still taking part;
 drop-outs (inactive longer than the protocol allows) no longer count, so their slot goes to the next
-person. The caller holds the study's write lock (see :func:`backend.server.services.studies.lock_study`),
-so two concurrent entries cannot both take the last free slot of one order.
+person. A protocol whose blocks drive their seeds in a Latin-square order (``episodes.order``) balances
+the rows of that square the same way, independently of the condition order
+(:mod:`backend.envs.scenarios`). The caller holds the study's write lock (see
+:func:`backend.server.services.studies.lock_study`), so two concurrent entries cannot both take the last
+free slot of one order.
 """
 
 from __future__ import annotations
@@ -16,31 +19,12 @@ from datetime import datetime, timedelta
 from typing import Literal
 
 from sqlalchemy import func, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import InstrumentedAttribute, Session
 
+from backend.envs.scenarios import williams_square
 from backend.server.db.models import Participant, ParticipantStatus
 
 Scheme = Literal["all_orders", "latin_square"]
-
-
-def williams_square(n: int) -> list[tuple[int, ...]]:
-    """Rows of a Williams design: every condition in every position equally often, and every condition
-    follows every other equally often (first-order carry-over balance). n rows for even n, 2n for odd n."""
-    if n < 1:
-        raise ValueError("a design needs at least one condition")
-    first = [0]
-    low, high = 1, n - 1
-    for position in range(1, n):
-        if position % 2:
-            first.append(low)
-            low += 1
-        else:
-            first.append(high)
-            high -= 1
-    rows = [tuple((value + shift) % n for value in first) for shift in range(n)]
-    if n % 2:
-        rows += [tuple(reversed(row)) for row in rows]
-    return rows
 
 
 def condition_orders(n: int, scheme: Scheme) -> list[tuple[int, ...]]:
@@ -86,15 +70,17 @@ def release_dropouts(session: Session, study_id: int, inactive_after_s: float, n
     return int(getattr(result, "rowcount", 0) or 0)
 
 
-def order_loads(session: Session, study_id: int, n_orders: int) -> list[OrderLoad]:
-    """Completed and active participants per order of one study."""
+def order_loads(
+    session: Session, study_id: int, n_orders: int, column: InstrumentedAttribute[int] = Participant.order_index
+) -> list[OrderLoad]:
+    """Completed and active participants per order of one study (``column``: which design's row they hold)."""
     rows = session.execute(
-        select(Participant.order_index, Participant.status, func.count())
+        select(column, Participant.status, func.count())
         .where(
             Participant.study_id == study_id,
             Participant.status.in_([ParticipantStatus.ACTIVE, ParticipantStatus.COMPLETED]),
         )
-        .group_by(Participant.order_index, Participant.status)
+        .group_by(column, Participant.status)
     ).all()
     completed = dict.fromkeys(range(n_orders), 0)
     active = dict.fromkeys(range(n_orders), 0)
@@ -108,3 +94,9 @@ def assign_order(session: Session, study_id: int, n_orders: int, inactive_after_
     """Release drop-outs, then pick the order for a new participant (caller holds the study lock)."""
     release_dropouts(session, study_id, inactive_after_s, now)
     return pick_order(order_loads(session, study_id, n_orders))
+
+
+def assign_scenario_row(session: Session, study_id: int, n_rows: int) -> int:
+    """The least-taken row of the scenario-order design for a new participant (after :func:`assign_order`,
+    which has released the drop-outs; the caller holds the study lock)."""
+    return pick_order(order_loads(session, study_id, n_rows, Participant.scenario_order_index))

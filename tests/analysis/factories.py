@@ -18,7 +18,9 @@ from backend.server.db.base import Base
 @dataclass
 class EpisodeSpec:
     """One episode: per-frame (lane, speed, crashed), its query decisions (step, sub, a, b, shown) and the
-    reward features of its executed steps (rows of ``step_features``, an infinite gap stored empty)."""
+    reward features of its executed steps (rows of ``step_features``, an infinite gap stored empty); its
+    scenario (default: its position, as in a fixed order) and seed (default: its number in the participant's
+    list)."""
 
     condition: str
     block_index: int
@@ -28,6 +30,8 @@ class EpisodeSpec:
     steps: list[RewardFeatures] = field(default_factory=list)
     status: str = "completed"
     practice: bool = False
+    scenario_index: int | None = None
+    seed: int | None = None
 
 
 @dataclass
@@ -124,12 +128,13 @@ def build_database(
                     is_practice=episode.practice,
                     block_index=None if episode.practice else episode.block_index,
                     episode_index=episode.episode_index,
+                    scenario_index=episode.episode_index if episode.scenario_index is None else episode.scenario_index,
                     condition_id=episode.condition,
                     method=METHODS[episode.condition],
                     parameters={},
                     beta=10.0,
                     repeat_rule="exclude",
-                    seed=k,
+                    seed=k if episode.seed is None else episode.seed,
                     duration_s=1.0,
                     status=m.EpisodeStatus(episode.status),
                     task_prior=task_prior,

@@ -89,6 +89,7 @@ def test_report_writes_every_file_and_regenerates_byte_for_byte(url, tmp_path):
             "table1.csv",
             "tests.csv",
             "metrics.csv",
+            "by_position.csv",
             "metrics.png",
             "queries_over_time.png",
             "response_times.png",

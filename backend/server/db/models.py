@@ -114,6 +114,15 @@ class Participant(Base):
         _enum(ParticipantStatus, "participant_status"), comment="active, completed, declined or dropped."
     )
     order_index: Mapped[int] = mapped_column(Integer, comment="Row of the counterbalancing design (0-based).")
+    scenario_order_index: Mapped[int] = mapped_column(
+        Integer,
+        default=0,
+        server_default="0",
+        comment=(
+            "The participant's key of the scenario order (episodes.order): latin_square: their row of the design;"
+            " shuffled: their entry number in the study, which seeds the shuffles; fixed: 0 (and before revision 0007)."
+        ),
+    )
     page_index: Mapped[int] = mapped_column(Integer, default=0, comment="Position of the current page in the plan.")
     attention_check_passed: Mapped[bool | None] = mapped_column(
         Boolean, comment="Answer to the attention check was the expected one (empty until answered)."
@@ -200,6 +209,13 @@ class Episode(Base):
     is_practice: Mapped[bool] = mapped_column(Boolean, comment="Practice drive (not part of any block).")
     block_index: Mapped[int | None] = mapped_column(Integer, comment="Block (0-based; empty for practice).")
     episode_index: Mapped[int] = mapped_column(Integer, comment="Position within the block (0-based).")
+    scenario_index: Mapped[int] = mapped_column(
+        Integer,
+        comment=(
+            "Which of the block's scenarios it drives: the index of its seed in the block's seed list (0-based;"
+            " 0 for practice); equal to episode_index in a fixed order and in every episode from before revision 0007."
+        ),
+    )
     condition_id: Mapped[str] = mapped_column(String(40), comment="Protocol condition id.")
     method: Mapped[str] = mapped_column(String(20), comment="evoi, uncertainty or random.")
     parameters: Mapped[dict[str, Any]] = mapped_column(JSON, comment="Method parameter by name.")

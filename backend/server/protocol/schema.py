@@ -27,6 +27,7 @@ from pydantic import (
     model_validator,
 )
 
+from backend.envs.scenarios import ScenarioOrder, design_rows, scenario_order, shuffle_generator
 from backend.querying import RepeatRule
 
 Slug = Annotated[str, StringConstraints(pattern=r"^[a-z0-9][a-z0-9-]{0,62}$")]
@@ -145,6 +146,18 @@ class EpisodePlan(ProtocolModel):
         description="Seeds of the block's episodes in order; the same scenarios in every condition by default."
     )
     countdown_s: NonNegativeFloat = Field(5.0, le=30, description="Countdown shown before each episode [s].")
+    order: ScenarioOrder = Field(
+        "fixed",
+        description=(
+            "Order in which a block drives its seeds. fixed: as listed, in every block (drive position and scenario"
+            " are then the same thing); shuffled: a seeded permutation per participant and block; latin_square: rows"
+            " of a Williams balanced Latin square, balanced across participants, so every scenario is driven at"
+            " every position equally often (and, for an even number of seeds, follows every other equally often)."
+        ),
+    )
+    order_seed: NonNegativeInt = Field(
+        0, description="Seed of the shuffled order (with the participant's entry number and the block's condition)."
+    )
 
 
 class Counterbalancing(ProtocolModel):
@@ -354,6 +367,10 @@ class Protocol(ProtocolModel):
                         f"{len(condition.seeds)} seeds for {self.episodes.per_condition} episodes per condition",
                     )
                 )
+        if "order_seed" in self.episodes.model_fields_set and self.episodes.order != "shuffled":
+            problems.append(
+                (("episodes", "order_seed"), f"order_seed seeds a shuffled order; this order is {self.episodes.order}")
+            )
         check = self.attention_check
         if check is not None and check.after_block is not None and check.after_block > len(self.conditions):
             problems.append(
@@ -377,6 +394,21 @@ class Protocol(ProtocolModel):
         """Seeds of the episodes of one condition's block, in order."""
         own = self.conditions[condition_index].seeds
         return list(own) if own is not None else list(self.episodes.seeds)
+
+    def scenario_design_rows(self) -> int:
+        """Rows of the scenario-order design over which participants' keys are balanced (1: nothing to balance)."""
+        return design_rows(self.episodes.per_condition, self.episodes.order)
+
+    def scenario_order_for(self, condition_index: int, participant_key: int) -> tuple[int, ...]:
+        """The scenario indices (into :meth:`seeds_for`) of a participant's block of one condition, by position.
+
+        ``participant_key`` is the participant's ``scenario_order_index`` (:mod:`backend.envs.scenarios`).
+        """
+        order = self.episodes.order
+        rng = None
+        if order == "shuffled":
+            rng = shuffle_generator(self.episodes.order_seed, participant_key, condition_index)
+        return scenario_order(self.episodes.per_condition, order, participant_key, condition_index, rng)
 
     def label_for_block(self, block_index: int) -> str:
         """What participants see for the block at 0-based position ``block_index`` (e.g. "Car B")."""

@@ -6,10 +6,10 @@ import secrets
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.server.assignment import assign_order, condition_orders
+from backend.server.assignment import assign_order, assign_scenario_row, condition_orders
 from backend.server.db.models import (
     ConditionAssignment,
     EntryKind,
@@ -95,6 +95,18 @@ def _episode(participant: Participant, page_id: str, condition: Condition, **fie
     )
 
 
+def _scenario_key(session: Session, study: Study, protocol: Protocol) -> int:
+    """The new participant's key of the scenario order (:mod:`backend.envs.scenarios`): the least-taken row of
+    a Latin square, the entry number in the study for shuffled orders (its shuffles' seed), 0 for fixed."""
+    order = protocol.episodes.order
+    if order == "latin_square":
+        return assign_scenario_row(session, study.id, protocol.scenario_design_rows())
+    if order == "shuffled":
+        entered = select(func.count()).select_from(Participant).where(Participant.study_id == study.id)
+        return int(session.scalar(entered) or 0)
+    return 0
+
+
 def _create(
     session: Session,
     study: Study,
@@ -107,6 +119,7 @@ def _create(
     orders = condition_orders(len(protocol.conditions), protocol.counterbalancing.scheme)
     order_index = assign_order(session, study.id, len(orders), protocol.counterbalancing.release_inactive_after_s, now)
     order = list(orders[order_index])
+    scenario_key = _scenario_key(session, study, protocol)
     participant = Participant(
         public_id=new_public_id(),
         study_id=study.id,
@@ -117,6 +130,7 @@ def _create(
         token_sha256=digest(token),
         status=ParticipantStatus.ACTIVE,
         order_index=order_index,
+        scenario_order_index=scenario_key,
         page_index=0,
         entry_count=1,
         entered_at=now,
@@ -152,11 +166,13 @@ def _create(
                     is_practice=True,
                     block_index=None,
                     episode_index=0,
+                    scenario_index=0,
                     seed=practice.seed,
                     duration_s=practice.duration_s,
                 )
             )
         elif page.condition_index is not None and page.episode_index is not None:
+            scenario = protocol.scenario_order_for(page.condition_index, scenario_key)[page.episode_index]
             session.add(
                 _episode(
                     participant,
@@ -165,7 +181,8 @@ def _create(
                     is_practice=False,
                     block_index=page.block_index,
                     episode_index=page.episode_index,
-                    seed=protocol.seeds_for(page.condition_index)[page.episode_index],
+                    scenario_index=scenario,
+                    seed=protocol.seeds_for(page.condition_index)[scenario],
                     duration_s=protocol.episodes.duration_s,
                 )
             )
