@@ -99,6 +99,84 @@ def test_0006_adds_the_episodes_task_prior_and_comes_off_again(database_url: str
         database.dispose()
 
 
+def test_0007_backfills_the_fixed_order_of_earlier_episodes_and_comes_off_again(database_url: str):
+    """Episodes stored before the scenario order existed were driven in the listed order: their scenario is their
+    position, and their participants' scenario key is 0."""
+    database = Database(database_url)
+    try:
+        with database.engine.begin() as connection:
+            command.upgrade(alembic_config(connection), "0006")
+            _insert_a_study(connection)
+            connection.execute(
+                text(
+                    "INSERT INTO participants (public_id, study_id, entry_kind, external_id, token_sha256, status,"
+                    " order_index, page_index, entry_count, entered_at, last_seen_at)"
+                    " SELECT 'p1', id, 'anonymous', 'x', :sha, 'completed', 3, 9, 1, :now, :now FROM studies"
+                ),
+                {"sha": "1" * 64, "now": utcnow()},
+            )
+            for page, practice, block, position, seed in [
+                ("practice", True, None, 0, 99),
+                ("block-1-episode-1", False, 0, 0, 11),
+                ("block-1-episode-2", False, 0, 1, 12),
+                ("block-1-episode-3", False, 0, 2, 13),
+            ]:
+                connection.execute(
+                    text(
+                        "INSERT INTO episodes (public_id, participant_id, page_id, is_practice, block_index,"
+                        " episode_index, condition_id, method, parameters, beta, repeat_rule, seed, duration_s,"
+                        " status, attempts) SELECT :public_id, id, :page, :practice, :block, :position, 'ours',"
+                        " 'evoi', '{}', 10, 'exclude', :seed, 40, 'completed', 1 FROM participants"
+                    ),
+                    {
+                        "public_id": f"e-{page}",
+                        "page": page,
+                        "practice": practice,
+                        "block": block,
+                        "position": position,
+                        "seed": seed,
+                    },
+                )
+            connection.execute(  # rows that refer to the episodes: the migration must not recreate their table
+                text(
+                    "INSERT INTO ego_frames (episode_id, frame_index, t_s, x_m, y_m, vx_m_s, vy_m_s, heading_rad,"
+                    " speed_m_s, lane_index, crashed, on_road) SELECT id, 0, 0, 0, 0, 25, 0, 0, 25, 1, false, true"
+                    " FROM episodes"
+                )
+            )
+        upgrade_database(database.engine)
+        assert current_revision(database.engine) == head_revision()
+        columns = {column["name"]: column for column in inspect(database.engine).get_columns("episodes")}
+        people = {column["name"]: column for column in inspect(database.engine).get_columns("participants")}
+        assert not columns["scenario_index"]["nullable"] and not people["scenario_order_index"]["nullable"]
+        if database.engine.dialect.name == "postgresql":
+            assert "revision 0007" in columns["scenario_index"]["comment"]
+            assert "latin_square" in people["scenario_order_index"]["comment"]
+        with database.engine.connect() as connection:
+            rows = connection.execute(
+                text("SELECT page_id, episode_index, scenario_index, seed FROM episodes ORDER BY page_id")
+            ).all()
+            keys = connection.execute(text("SELECT order_index, scenario_order_index FROM participants")).all()
+        assert [tuple(row) for row in rows] == [
+            ("block-1-episode-1", 0, 0, 11),
+            ("block-1-episode-2", 1, 1, 12),
+            ("block-1-episode-3", 2, 2, 13),
+            ("practice", 0, 0, 99),
+        ]
+        assert [tuple(row) for row in keys] == [(3, 0)]
+        with database.engine.begin() as connection:
+            command.downgrade(alembic_config(connection), "0006")
+        assert "scenario_index" not in {column["name"] for column in inspect(database.engine).get_columns("episodes")}
+        people = {column["name"] for column in inspect(database.engine).get_columns("participants")}
+        assert "scenario_order_index" not in people
+        with database.engine.connect() as connection:
+            assert connection.execute(text("SELECT count(*) FROM episodes")).scalar_one() == 4
+            assert connection.execute(text("SELECT count(*) FROM ego_frames")).scalar_one() == 4
+        upgrade_database(database.engine)
+    finally:
+        database.dispose()
+
+
 def test_sqlite_is_wal_with_foreign_keys(tmp_path: Path):
     database = Database(f"sqlite:///{tmp_path / 'nested' / 'x.sqlite3'}")
     try:

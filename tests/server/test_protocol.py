@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from backend.cli import app
+from backend.envs.scenarios import scenario_order, shuffle_generator, williams_square
 from backend.querying import RepeatRule
 from backend.server.protocol import (
     ProtocolError,
@@ -138,6 +139,32 @@ def test_yaml_syntax_error_has_a_line() -> None:
 
 def test_a_protocol_is_a_mapping() -> None:
     assert problems_of("- just a list\n") == [(1, "", "a protocol is a YAML mapping (key: value lines)")]
+
+
+def test_scenario_order_is_fixed_unless_the_protocol_says_otherwise() -> None:
+    protocol = parse_protocol(VALID).protocol
+    assert protocol.episodes.order == "fixed"
+    assert protocol.scenario_design_rows() == 1
+    assert [protocol.scenario_order_for(c, key) for c in range(2) for key in (0, 5)] == [(0, 1)] * 4
+
+
+def test_scenario_orders_of_a_protocol_are_those_of_the_ordering_function() -> None:
+    latin = parse_protocol(VALID.replace("seeds: [1, 2]}", "seeds: [1, 2], order: latin_square}")).protocol
+    assert latin.scenario_design_rows() == len(williams_square(2)) == 2
+    assert [latin.scenario_order_for(0, key) for key in range(3)] == [(0, 1), (1, 0), (0, 1)]
+    assert latin.scenario_order_for(1, 0) == scenario_order(2, "latin_square", 0, 1) == (1, 0)
+    text = VALID.replace("seeds: [1, 2]}", "seeds: [1, 2], order: shuffled, order_seed: 3}")
+    shuffled = parse_protocol(text).protocol
+    for key in range(5):
+        expected = scenario_order(2, "shuffled", key, 1, shuffle_generator(3, key, 1))
+        assert shuffled.scenario_order_for(1, key) == expected
+
+
+def test_scenario_order_problems_are_located() -> None:
+    found = problems_of(VALID.replace("seeds: [1, 2]}", "seeds: [1, 2], order: backwards}"))
+    assert [(line, location) for line, location, _ in found] == [(6, "episodes.order")]
+    found = problems_of(VALID.replace("seeds: [1, 2]}", "seeds: [1, 2], order_seed: 4}"))
+    assert found == [(6, "episodes.order_seed", "order_seed seeds a shuffled order; this order is fixed")]
 
 
 def test_block_labels_are_opaque_letters() -> None:

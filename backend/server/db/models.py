@@ -211,6 +211,7 @@ class Episode(Base):
     episode_index: Mapped[int] = mapped_column(Integer, comment="Position within the block (0-based).")
     scenario_index: Mapped[int] = mapped_column(
         Integer,
+        server_default="0",
         comment=(
             "Which of the block's scenarios it drives: the index of its seed in the block's seed list (0-based;"
             " 0 for practice); equal to episode_index in a fixed order and in every episode from before revision 0007."

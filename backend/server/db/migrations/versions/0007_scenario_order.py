@@ -30,6 +30,8 @@ SCENARIO_ORDER_INDEX_COMMENT = (
 
 
 def upgrade() -> None:
+    # Both columns are added with a constant default, which SQLite does in place: recreating ``episodes`` or
+    # ``participants`` (what batch mode does for anything else) would fail on the rows that refer to them.
     with op.batch_alter_table("participants") as batch:
         batch.add_column(
             sa.Column(
@@ -41,16 +43,17 @@ def upgrade() -> None:
             )
         )
     with op.batch_alter_table("episodes") as batch:
-        batch.add_column(sa.Column("scenario_index", sa.Integer(), nullable=True, comment=SCENARIO_INDEX_COMMENT))
-    op.execute("UPDATE episodes SET scenario_index = episode_index")
-    with op.batch_alter_table("episodes") as batch:
-        batch.alter_column(
-            "scenario_index", existing_type=sa.Integer(), nullable=False, existing_comment=SCENARIO_INDEX_COMMENT
+        batch.add_column(
+            sa.Column(
+                "scenario_index", sa.Integer(), server_default="0", nullable=False, comment=SCENARIO_INDEX_COMMENT
+            )
         )
+    op.execute("UPDATE episodes SET scenario_index = episode_index")
 
 
 def downgrade() -> None:
-    with op.batch_alter_table("episodes") as batch:
+    # SQLite (3.35 and later) drops a plain column in place; see upgrade() for why not by recreating the table.
+    with op.batch_alter_table("episodes", recreate="never") as batch:
         batch.drop_column("scenario_index")
-    with op.batch_alter_table("participants") as batch:
+    with op.batch_alter_table("participants", recreate="never") as batch:
         batch.drop_column("scenario_order_index")
