@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import math
 import zipfile
 
@@ -12,7 +14,10 @@ from sqlalchemy.orm import Session
 
 from analysis.data import StudyDataError, load_study
 from analysis.metrics import (
+    EPISODE_METRIC_COLUMNS,
     MixedPriorsError,
+    by_position,
+    episode_metrics,
     participant_metrics,
     repetitive_count,
     repetitive_steps,
@@ -216,6 +221,102 @@ def test_the_export_gives_the_metrics_the_database_does(tmp_path):
     older = participant_metrics(load_study(folder))
     assert older[older.metric == "return_stated"].empty
     pd.testing.assert_frame_equal(older, expected[expected.metric != "return_stated"].reset_index(drop=True))
+
+
+def test_an_export_from_before_the_scenario_order_reads_as_driven_in_the_listed_order(tmp_path):
+    url = build_database(tmp_path / "study.sqlite3", [speed_person(), lane_person()])
+    engine = sa.create_engine(url)
+    with Session(engine) as session:
+        bundle = export_bundle(session, session.scalars(sa.select(Study)).one(), utcnow())
+    engine.dispose()
+    folder = tmp_path / "older"
+    with zipfile.ZipFile(io.BytesIO(bundle)) as archive:
+        archive.extractall(folder)
+    for name, column in (("episodes", "scenario_index"), ("participants", "scenario_order_index")):
+        (folder / "parquet" / f"{name}.parquet").unlink()
+        table = pd.read_csv(folder / "csv" / f"{name}.csv")
+        table.drop(columns=[column]).to_csv(folder / "csv" / f"{name}.csv", index=False)
+    older = load_study(folder)
+    assert "scenario_index" in older["episodes"] and "scenario_order_index" in older["participants"]
+    assert older["episodes"]["scenario_index"].tolist() == older["episodes"]["episode_index"].tolist()
+    assert set(older["participants"]["scenario_order_index"]) == {0}
+    pd.testing.assert_frame_equal(episode_metrics(older), episode_metrics(load_study(url)))
+
+
+def _reordered(person: ParticipantSpec, scenarios: dict[tuple[str, int], int]) -> ParticipantSpec:
+    """``person`` with the drives at (condition, position) given scenarios (seed = 10 + scenario)."""
+    episodes = []
+    for episode in person.episodes:
+        scenario = scenarios.get((episode.condition, episode.episode_index), episode.episode_index)
+        episodes.append(dataclasses.replace(episode, scenario_index=scenario, seed=10 + scenario))
+    return dataclasses.replace(person, episodes=episodes)
+
+
+def drive_value(drives: pd.DataFrame, participant: str, condition: str, position: int, metric: str) -> float:
+    rows = drives[
+        (drives.participant == participant)
+        & (drives.condition == condition)
+        & (drives.position == position)
+        & (drives.metric == metric)
+    ]
+    assert len(rows) == 1, rows
+    return float(rows["value"].iloc[0])
+
+
+def test_episode_metrics_are_each_drives_measures_with_its_position_and_scenario(tmp_path):
+    people = [_reordered(speed_person(), {("ours", 0): 1, ("ours", 1): 0}), lane_person()]
+    url = build_database(tmp_path / "study.sqlite3", people, task_prior="v1")
+    drives = episode_metrics(load_study(url))
+    assert tuple(drives.columns) == EPISODE_METRIC_COLUMNS
+    ours = drives[(drives.participant == "p-speed") & (drives.condition == "ours")]
+    assert sorted(set(zip(ours.position, ours.scenario_index, ours.seed, strict=True))) == [(1, 1, 11), (2, 0, 10)]
+    # worked out per drive as in the tests above: speeds 20, 30 -> 0 %; 25, 27 -> 4 %
+    assert drive_value(drives, "p-speed", "ours", 1, "queries") == 2
+    assert drive_value(drives, "p-speed", "ours", 1, "repetitive") == 1
+    assert drive_value(drives, "p-speed", "ours", 1, "crash_rate") == 0
+    assert drive_value(drives, "p-speed", "ours", 1, "speed_non_adherence_percent") == pytest.approx(0.0)
+    assert drive_value(drives, "p-speed", "ours", 1, "return_stated") == pytest.approx(1 + 1.65 / 2.775)
+    assert drive_value(drives, "p-speed", "ours", 2, "queries") == 0
+    assert drive_value(drives, "p-speed", "ours", 2, "crash_rate") == 1
+    assert drive_value(drives, "p-speed", "ours", 2, "speed_non_adherence_percent") == pytest.approx(4.0)
+    assert drive_value(drives, "p-speed", "ours", 2, "return_stated") == pytest.approx(0.0)
+    assert drive_value(drives, "p-speed", "uncertainty", 1, "speed_non_adherence_percent") == pytest.approx(12.0)
+    assert drive_value(drives, "p-lane", "ours", 1, "lane_adherence") == pytest.approx(0.5)
+    assert drive_value(drives, "p-lane", "ours", 1, "return_stated") == pytest.approx(2.4 / 2.7)
+    random = drives[(drives.participant == "p-speed") & (drives.condition == "random")]
+    assert set(random.position) == {3}  # the practice and the abandoned drive never count
+    assert not drives["synthetic"].any() and set(drives["protocol_sha256"]) == {"ab" * 32}
+    # the per-episode measures average to the participant's
+    metrics = participant_metrics(load_study(url))
+    for metric in ("queries", "repetitive", "crash_rate", "return_stated"):
+        means = drives[drives.metric == metric].groupby(["participant", "condition"])["value"].mean()
+        pooled = metrics[metrics.metric == metric].set_index(["participant", "condition"])["value"]
+        pd.testing.assert_series_equal(means.sort_index(), pooled.sort_index(), check_names=False)
+
+
+def test_by_position_is_the_mean_and_se_over_participants_of_each_position(tmp_path):
+    """Three participants drive scenarios 0 and 1 of one block in both orders; the first drive asks more."""
+    people = []
+    for k, (first, second) in enumerate([(0, 1), (1, 0), (0, 1)]):
+        asked = [[(s, 0, 0, 1, True) for s in range(3 + k)], [(0, 0, 0, 1, True)] * (k % 2)]
+        episodes = [
+            EpisodeSpec("ours", 0, position, frames=[(1, 25.0, False)], query_decisions=asked[position])
+            for position in range(2)
+        ]
+        person = ParticipantSpec(f"p{k}", "lane", 1, 25.0, ["ours"], episodes=episodes)
+        people.append(_reordered(person, {("ours", 0): first, ("ours", 1): second}))
+    drives = episode_metrics(load_study(build_database(tmp_path / "study.sqlite3", people)))
+    table = by_position(drives)
+    assert list(table.columns) == ["condition", "position", "metric", "n", "mean", "se"]
+    queries = table[table.metric == "queries"].set_index("position")
+    assert queries.loc[1, "n"] == 3 and queries.loc[1, "mean"] == pytest.approx(4.0)  # 3, 4, 5 questions
+    assert queries.loc[1, "se"] == pytest.approx(1.0 / math.sqrt(3))  # sd 1 over 3
+    assert queries.loc[2, "mean"] == pytest.approx(1 / 3)  # 0, 1, 0
+    by_scenario = by_position(drives, by="seed")
+    queries = by_scenario[by_scenario.metric == "queries"].set_index("seed")
+    assert queries.loc[10, "mean"] == pytest.approx((3 + 1 + 5) / 3)  # p0 and p2 first, p1 second
+    assert queries.loc[11, "mean"] == pytest.approx((0 + 4 + 0) / 3)
+    assert queries.loc[10, "n"] == queries.loc[11, "n"] == 3
 
 
 def test_unknown_study_and_bad_source(tmp_path):

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from analysis.data import load_study
-from analysis.metrics import participant_metrics
+from analysis.metrics import by_position, episode_metrics, participant_metrics
 from analysis.report import write_report
 from analysis.table1 import build_table1, to_latex, to_markdown
 from backend.envs.highway import RewardFeatures
@@ -114,3 +116,31 @@ def test_synthetic_participants_are_marked_and_can_be_left_out(tmp_path):
     real = write_report(url, tmp_path / "real", real_only=True)
     assert not (tmp_path / "real" / "table1.md").read_text().startswith("SYNTHETIC")
     assert set(real.table.summary["n"]) <= {2}
+
+
+def test_the_report_shows_measures_by_drive_position_and_whether_scenarios_varied(url, tmp_path):
+    write_report(url, tmp_path / "fixed")
+    positions = pd.read_csv(tmp_path / "fixed" / "by_position.csv")
+    expected = by_position(episode_metrics(load_study(url)))
+    pd.testing.assert_frame_equal(positions, expected, check_exact=False, atol=1e-6)
+    queries = positions[(positions.metric == "queries")].set_index("condition")
+    assert queries.loc["uncertainty", "mean"] == pytest.approx(4.5) and queries.loc["uncertainty", "n"] == 8
+    page = (tmp_path / "fixed" / "report.html").read_text()
+    assert "Measures by drive position in the block" in page
+    assert "drive position and scenario are the same thing" in page
+    assert "<td>4.50 ± 0.19</td>" in page  # Uncertainty's questions at drive 1: 4 or 5, SE sqrt(2/7) / sqrt(8)
+
+    varied = people(4)
+    for k, person in enumerate(varied):  # Ours drives two scenarios, half the participants in each order
+        ours = person.episodes[0]
+        first, second = (1, 0) if k % 2 == 0 else (0, 1)
+        person.episodes[0] = dataclasses.replace(ours, scenario_index=first, seed=20 + first)
+        later = EpisodeSpec("ours", 0, 1, frames=ours.frames, scenario_index=second, seed=20 + second)
+        person.episodes.insert(1, later)
+    write_report(build_database(tmp_path / "varied.sqlite3", varied), tmp_path / "varied")
+    page = (tmp_path / "varied" / "report.html").read_text()
+    assert "The scenario order varied across participants" in page
+    assert "Drives per scenario and position" in page
+    positions = pd.read_csv(tmp_path / "varied" / "by_position.csv")
+    ours = positions[(positions.condition == "ours") & (positions.metric == "queries")].set_index("position")
+    assert ours["mean"].to_dict() == {1: 1.0, 2: 0.0} and ours["n"].to_dict() == {1: 4, 2: 4}
