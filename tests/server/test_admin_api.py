@@ -16,6 +16,7 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
+from backend.envs.scenarios import scenario_order
 from backend.server.app import create_app
 from backend.server.db.models import Episode, StepFeatures
 from backend.server.export import EXPORT_TABLES
@@ -160,6 +161,49 @@ def test_step_features_are_exported_with_an_empty_gap_for_no_car_ahead(
     assert table.column("step_index").to_pylist() == [0, 1]
     csv = client.get(f"{ADMIN}/studies/small/export/step_features", headers=admin_headers())
     assert pa_csv.read_csv(io.BytesIO(csv.content)).column("gap_m").to_pylist() == [None, 31.25]
+
+
+def test_exports_carry_each_drives_position_and_scenario_and_each_participants_key(tmp_path: Path):
+    text = SMALL_STUDY.replace("countdown_s: 1}", "countdown_s: 1, order: latin_square}")
+    loaded = parse_protocol(text)
+    app = create_app(make_settings(tmp_path), loaded)
+    try:
+        client = TestClient(app)
+        for i in range(4):
+            entry = {"prolific_pid": f"x{i}", "study_id": "STUDY1"}
+            assert client.post("/api/v1/studies/small/entries", json=entry).status_code == 200
+        dictionary = {
+            t["name"]: t for t in client.get(f"{ADMIN}/data-dictionary", headers=admin_headers()).json()["tables"]
+        }
+        episode_columns = {c["name"]: c for c in dictionary["episodes"]["columns"]}
+        participant_columns = {c["name"]: c for c in dictionary["participants"]["columns"]}
+        assert episode_columns["scenario_index"]["type"] == "integer"
+        assert "seed list" in episode_columns["scenario_index"]["description"]
+        assert "Position within the block" in episode_columns["episode_index"]["description"]
+        assert "latin_square" in participant_columns["scenario_order_index"]["description"]
+
+        def exported(name: str) -> list[dict]:
+            response = client.get(f"{ADMIN}/studies/small/export/{name}?format=parquet", headers=admin_headers())
+            return pq.read_table(io.BytesIO(response.content)).to_pylist()
+
+        keys = {row["id"]: row["scenario_order_index"] for row in exported("participants")}
+        assert sorted(keys.values()) == [0, 0, 1, 1]  # the two rows of a Latin square over two seeds, balanced
+        conditions = [condition.id for condition in loaded.protocol.conditions]
+        episodes = [row for row in exported("episodes") if not row["is_practice"]]
+        assert len(episodes) == 4 * 3 * 2
+        for row in episodes:
+            key, condition = keys[row["participant_id"]], conditions.index(row["condition_id"])
+            order = scenario_order(2, "latin_square", key, condition)
+            assert row["scenario_index"] == order[row["episode_index"]]
+            assert row["seed"] == [7, 8][row["scenario_index"]]
+        assert any(row["scenario_index"] != row["episode_index"] for row in episodes)
+        csv = client.get(f"{ADMIN}/studies/small/export/episodes", headers=admin_headers())
+        from_csv = pa_csv.read_csv(io.BytesIO(csv.content)).to_pylist()
+        assert [(r["scenario_index"], r["seed"]) for r in from_csv] == [
+            (r["scenario_index"], r["seed"]) for r in exported("episodes")
+        ]
+    finally:
+        app.state.interject.db.dispose()
 
 
 def test_export_bundle_holds_everything(client: TestClient, walked: list[Walk]):

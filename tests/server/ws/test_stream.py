@@ -24,6 +24,7 @@ from sqlalchemy import select
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection
 
+from backend.envs.scenarios import ordered_seeds
 from backend.server.db.models import (
     Decision,
     EgoFrame,
@@ -57,6 +58,13 @@ ONE_EPISODE = small_protocol(
     "resume",
     ["{id: cond_alpha, method: random, p: 0.4}"],
     "{per_condition: 1, duration_s: 8, seeds: [6], countdown_s: 0}",
+)
+
+ORDERED = small_protocol(
+    "ordered",
+    ["{id: cond_alpha, method: random, p: 0}"],
+    "{per_condition: 2, duration_s: 2, seeds: [3, 4], countdown_s: 0, order: latin_square}",
+    "hypotheses: {count: 10, seed: 1}\n",
 )
 
 
@@ -246,6 +254,55 @@ def _feature_rows(server: LiveServer, episode_id: str) -> list[FeatureRow]:
         )
         fields = FeatureRow.__dataclass_fields__
         return [FeatureRow(**{name: getattr(step, name) for name in fields}) for step in steps]
+
+
+def test_each_participant_drives_the_scenarios_of_their_latin_square_row(
+    tmp_path: Path, database_url: str, dev_model_dir: Path
+):
+    """Two participants take the two rows of the square (seeds 3, 4 and 4, 3); what the server drove over the
+    socket is, frame for frame, the scenario of that position's seed."""
+    server = _server(tmp_path, database_url, dev_model_dir, ORDERED)
+    server.start()
+    try:
+        protocol = parse_protocol(ORDERED).protocol
+        finish = socket_finisher(server.ws_url)
+        for index in range(2):
+            with httpx.Client(base_url=server.url, timeout=30) as client:
+                walk = walk_participant(client, "ordered", {}, finish, protocol, random.Random(index))
+            assert walk.final_state["status"] == "completed"
+        with server.database.session() as session:
+            participants = session.scalars(select(Participant).order_by(Participant.id)).all()
+            assert [p.scenario_order_index for p in participants] == [0, 1]
+            drives = []
+            for participant in participants:
+                episodes = session.scalars(
+                    select(Episode).where(Episode.participant_id == participant.id).order_by(Episode.episode_index)
+                ).all()
+                expected = ordered_seeds([3, 4], "latin_square", participant.scenario_order_index, 0)
+                assert [(e.seed, e.scenario_index) for e in episodes] == [(s, [3, 4].index(s)) for s in expected]
+                assert all(e.status.value == "completed" for e in episodes)
+                drives += [(e.public_id, e.id, seed) for e, seed in zip(episodes, expected, strict=True)]
+        assert [seed for *_, seed in drives] == [3, 4, 4, 3]
+        offline = {}
+        for public_id, row_id, seed in drives:
+            spec = EpisodeSpec(
+                seed=seed,
+                stream_key=row_id,
+                duration_s=2,
+                method="random",
+                parameter=0.0,
+                beta=10.0,
+                repeat_rule="exclude",
+                hypotheses_seed=1,
+                hypotheses_count=10,
+                render=False,
+            )
+            _, _, steps = drive_offline(spec, load_network(dev_model_dir))
+            offline[seed] = [row for step in steps for row in step.rows]
+            assert _frame_rows(server, public_id) == offline[seed]
+        assert offline[3] != offline[4]  # the two scenarios are told apart by their kinematics
+    finally:
+        server.stop()
 
 
 def test_sigkill_mid_episode_resumes_without_losing_an_acknowledged_answer(
