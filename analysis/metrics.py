@@ -92,17 +92,7 @@ def study_episodes(data: StudyData) -> pd.DataFrame:
     chosen = episodes[(~episodes["is_practice"].astype(bool)) & (episodes["status"] == "completed")]
     public = data["participants"].set_index("id")["public_id"]
     chosen = chosen.assign(participant=public.reindex(chosen["participant_id"]).to_numpy())
-    columns = [
-        "id",
-        "participant_id",
-        "participant",
-        "condition_id",
-        "block_index",
-        "episode_index",
-        "scenario_index",
-        "seed",
-        "duration_s",
-    ]
+    columns = ["id", "participant_id", "participant", "condition_id", "block_index", "episode_index", "duration_s"]
     return chosen[columns].rename(columns={"id": "episode_id", "condition_id": "condition"})
 
 
@@ -303,7 +293,9 @@ def episode_metrics(data: StudyData) -> pd.DataFrame:
         if task is not None:
             rows.append((episode_id, "return_stated", episode_return(steps, task)))
     values = pd.DataFrame(rows, columns=["episode_id", "metric", "value"])
-    described = episodes.assign(position=episodes["episode_index"] + 1)
+    scenarios = data["episodes"][["id", "scenario_index", "seed"]].rename(columns={"id": "episode_id"})
+    described = episodes.merge(scenarios, on="episode_id")
+    described["position"] = described["episode_index"] + 1
     columns = ["episode_id", "participant", "condition", "block_index", "position", "scenario_index", "seed"]
     frame = described[columns].merge(values, on="episode_id")
     frame["synthetic"] = frame["participant"].isin(synthetic_participants(data))
