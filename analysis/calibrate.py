@@ -125,7 +125,9 @@ class StudyCondition:
     method: str
     beta: float
     seeds: tuple[int, ...]
-    """The condition's episode seeds, in block order."""
+    """The condition's episode seeds, as listed."""
+    index: int = 0
+    """The condition's index in the protocol (scenario orders are keyed by it)."""
 
 
 def calibrate_study(
@@ -141,7 +143,7 @@ def calibrate_study(
 
     With ``block_size > 1``, each of the simulation's ``episodes`` participants drives a condition's whole
     block on its seeds with the belief carried from drive to drive, as the study does; with 1, drive by drive
-    from the prior. ``simulation`` gives the library, the network and the teacher.
+    from the prior. ``simulation`` gives the library, the network, the teacher and the scenario order.
     """
 
     def condition_simulation(condition: StudyCondition) -> DrivingSweepConfig:
@@ -152,6 +154,7 @@ def calibrate_study(
             episodes=simulation.episodes * block_size,
             block_size=block_size,
             scenario_seeds=condition.seeds,
+            condition_index=condition.index,
         )
 
     jobs = [(c.method, c.beta, target, condition_simulation(c), iterations, tolerance * target) for c in conditions]

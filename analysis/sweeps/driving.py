@@ -39,6 +39,7 @@ from analysis.teacher import Teacher
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.scenarios import ScenarioOrder, ordered_seeds, shuffle_generator
 from backend.envs.tasks import DrivingTask, TaskPrior, encode_tasks, sample_task, sample_tasks
 from backend.querying import RepeatRule, make_discrete_strategy
 from models.driving.artifact import PEOPLE_DIR, PRETRAINED_DIR, Role, load_network, load_task_prior
@@ -88,6 +89,11 @@ class DrivingSweepConfig:
     :param block_size: drives per simulated participant, with the belief carried over (``episodes`` must be a
         multiple of it).
     :param scenario_seeds: traffic seed of each drive of a block, in order (cycled); empty: drawn per episode.
+    :param scenario_order: how a block's ``scenario_seeds`` are ordered, as a protocol's ``episodes.order``
+        (:mod:`backend.envs.scenarios`): simulated participant k (the k-th block) drives them in the order the
+        server gives the k-th participant to enter when nobody drops out.
+    :param order_seed: the protocol's ``episodes.order_seed`` (``shuffled`` orders).
+    :param condition_index: the condition's index in the protocol (orders are keyed by it).
     """
 
     episodes: int = 50
@@ -103,6 +109,9 @@ class DrivingSweepConfig:
     people_dir: Path = PEOPLE_DIR
     block_size: int = 1
     scenario_seeds: tuple[int, ...] = ()
+    scenario_order: ScenarioOrder = "fixed"
+    order_seed: int = 0
+    condition_index: int = 0
 
     def __post_init__(self) -> None:
         if self.block_size < 1 or self.episodes % self.block_size:
@@ -158,6 +167,14 @@ def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.ra
 def persona_task(rng: np.random.Generator, prior: TaskPrior) -> DrivingTask:
     """The stated-preference task of a persona drawn as ``interject bots`` draws them."""
     return draw_persona(rng).task_under(prior)
+
+
+def block_seeds(config: DrivingSweepConfig, block: int) -> list[int]:
+    """The scenario seeds of simulated participant ``block``'s block, in the order the server would drive them."""
+    rng = None
+    if config.scenario_order == "shuffled":
+        rng = shuffle_generator(config.order_seed, block, config.condition_index)
+    return ordered_seeds(config.scenario_seeds, config.scenario_order, block, config.condition_index, rng)
 
 
 def preview_outcome(env: InterjectHighwayEnv, action: int) -> Outcome:
@@ -218,7 +235,7 @@ def run_driving_episode(
     persona = draw_persona(task_rng) if config.tasks == "persona" else None
     true_task = persona.task_under(prior) if persona is not None else sample_task(task_rng, prior)
     if config.scenario_seeds:
-        traffic_seed = config.scenario_seeds[position % len(config.scenario_seeds)]
+        traffic_seed = block_seeds(config, block)[position % len(config.scenario_seeds)]
     else:  # the block's stream gives each of its drives its own traffic
         for _ in range(position + 1):
             traffic_seed = int(task_rng.integers(2**31))

@@ -330,6 +330,8 @@ def calibrate(
         seed=seed,
         duration=int(loaded.protocol.episodes.duration_s),
         model_dir=model_dir or PRETRAINED_DIR,
+        scenario_order=loaded.protocol.episodes.order,
+        order_seed=loaded.protocol.episodes.order_seed,
         **simulated,
     )
     every = loaded.protocol.conditions
@@ -343,7 +345,7 @@ def calibrate(
     else:
         typer.echo(f"simulating {episodes} drives per tried value, each from the prior")
     typer.echo(f"teacher: {simulation.teacher.describe()} (true tasks: {simulation.tasks})")
-    study = [StudyCondition(c.id, c.method, c.beta, tuple(loaded.protocol.seeds_for(i))) for i, c in chosen]
+    study = [StudyCondition(c.id, c.method, c.beta, tuple(loaded.protocol.seeds_for(i)), i) for i, c in chosen]
     results = calibrate_study(study, simulation, target_queries, iterations, tolerance, block, workers)
     text = loaded.text
     for (index, cond), result in zip(chosen, results, strict=True):
@@ -391,6 +393,9 @@ def robustness(
         model_dir=model_dir or PRETRAINED_DIR,
         block_size=block,
         scenario_seeds=scenario_seeds,
+        # every cell drives the first condition's orders, so that all cells share their drives
+        scenario_order=loaded.episodes.order,
+        order_seed=loaded.episodes.order_seed,
         **expert_config("bot"),
     )
     conditions = [Condition(c.method, c.parameter) for c in loaded.conditions]

@@ -2,7 +2,9 @@
 # The 22-participant simulated run of study_protocols/paper_driving_study.yaml, end to end against a real
 # server: start `interject serve` on a fresh SQLite file, let 22 bots take part through the HTTP and WebSocket
 # API (streamed 20x faster than real time, which only synthetic participants may be), stop the server, and
-# write the report. Run from the repository root with the venv active:  bash analysis/results/user_study_sim/run.sh
+# write the report. The bots are imperfect teachers (analysis/teacher.py): Boltzmann at half the robot's
+# beta, one answer in ten the other way, log-normal answer times at the stream's speed-up. Run from the
+# repository root with the venv active:  bash analysis/results/user_study_sim/run.sh
 set -euo pipefail
 
 OUT=analysis/results/user_study_sim
@@ -12,6 +14,7 @@ PORT=${PORT:-8765}
 PARTICIPANTS=${PARTICIPANTS:-22}
 CONCURRENCY=${CONCURRENCY:-4}
 SEED=${SEED:-0}
+TEACHER=${TEACHER:-beta=5,mistake=0.1}
 
 rm -rf "$WORK" "$DB" "$DB.xz" "$DB-wal" "$DB-shm"
 mkdir -p "$WORK"
@@ -26,7 +29,8 @@ for _ in $(seq 120); do
     sleep 1
 done
 time interject bots --url "http://127.0.0.1:$PORT" --study paper-driving-study -n "$PARTICIPANTS" \
-    --concurrency "$CONCURRENCY" --seed "$SEED" --state "$WORK/bots.json" | tee "$WORK/bots.log"
+    --concurrency "$CONCURRENCY" --seed "$SEED" --teacher "$TEACHER" --answer-time-scale 0.05 \
+    --state "$WORK/bots.json" | tee "$WORK/bots.log"
 kill -INT $SERVER
 wait $SERVER || true
 trap - EXIT

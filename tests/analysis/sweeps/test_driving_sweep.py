@@ -275,3 +275,20 @@ def test_blocks_keep_the_task_and_the_belief_across_their_drives(dev_model_dir, 
 def test_blocks_of_one_are_the_plain_episodes(dev_model_dir):
     plain = run_driving_point(config(dev_model_dir, episodes=3), "evoi", 0.01)
     assert run_driving_point(config(dev_model_dir, episodes=3, block_size=1), "evoi", 0.01) == plain
+
+
+@pytest.mark.parametrize("order", ["fixed", "shuffled", "latin_square"])
+def test_simulated_blocks_drive_the_seeds_in_the_servers_order(order):
+    from analysis.sweeps.driving import block_seeds
+    from backend.server.protocol.loader import load_protocol
+
+    paper = load_protocol(RESULTS.parents[2] / "study_protocols" / "paper_driving_study.yaml").protocol
+    paper = paper.model_copy(update={"episodes": paper.episodes.model_copy(update={"order": order})})
+    seeds = paper.seeds_for(0)
+    for condition in range(len(paper.conditions)):
+        simulation = DrivingSweepConfig(
+            block_size=5, episodes=5, scenario_seeds=tuple(seeds), scenario_order=order, condition_index=condition
+        )
+        for participant in range(12):  # more than the Latin square's 10 rows
+            served = [seeds[i] for i in paper.scenario_order_for(condition, participant)]
+            assert block_seeds(simulation, participant) == served
