@@ -4,8 +4,8 @@
 #   app      the study server; `--scale app=N` runs N instances (episodes move between them by lease)
 #   proxy    nginx in front of every instance (`--profile proxy`), WebSocket upgrade, no sticky sessions
 # Settings are INTERJECT_* environment variables (backend/server/settings.py); put them in a `.env` file
-# next to this one (deploy/env.example lists them).
-name: interject
+# next to this one (deploy/env.example lists them). The project name comes from COMPOSE_PROJECT_NAME there,
+# not from a top-level `name:`, which Compose v1 (Debian's docker-compose) refuses.
 
 x-interject-environment: &interject-environment
   INTERJECT_DATABASE_URL: postgresql://interject:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}@db:5432/interject
