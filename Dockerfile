@@ -20,16 +20,13 @@ COPY frontend/ ./
 RUN npm run build
 
 FROM ${PYTHON_IMAGE} AS runtime
-# PyTorch's CPU build (no CUDA libraries) from the PyTorch index, pinned like pyproject.toml; its own layer.
 ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
-    PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    INTERJECT_HOST=0.0.0.0 \
-    INTERJECT_PORT=8000 \
-    INTERJECT_VAR_DIR=/app/var
+    PIP_DISABLE_PIP_VERSION_CHECK=1
 WORKDIR /app
+# PyTorch's CPU build (no CUDA libraries) from the PyTorch index, pinned like pyproject.toml; its own layer.
 RUN --mount=type=secret,id=pip.conf,target=/etc/pip.conf --mount=type=secret,id=ca-certificates.crt \
     pip install --index-url ${TORCH_INDEX_URL} torch==2.13.0
 COPY pyproject.toml requirements.lock README.md ./
@@ -40,6 +37,12 @@ COPY study_protocols/ study_protocols/
 RUN --mount=type=secret,id=pip.conf,target=/etc/pip.conf --mount=type=secret,id=ca-certificates.crt \
     pip install -c requirements.lock -e .
 COPY --from=frontend /app/frontend/dist frontend/dist
+# The server's settings after the installs, so that changing one keeps their layers. The code is read-only to
+# the server's user (its home, /app, too): only /app/var and /tmp are writable.
+ENV INTERJECT_HOST=0.0.0.0 \
+    INTERJECT_PORT=8000 \
+    INTERJECT_VAR_DIR=/app/var \
+    MPLCONFIGDIR=/tmp/matplotlib
 RUN useradd --system --uid 10001 --home-dir /app interject && mkdir -p /app/var && chown interject /app/var
 USER interject
 EXPOSE 8000
