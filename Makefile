@@ -59,3 +59,24 @@ format: setup
 
 clean:
 	rm -rf $(VENV) var .pytest_cache .ruff_cache frontend/dist frontend/node_modules
+
+# The container image built and run (tests/deploy/test_image.py): a Docker engine of its own unless one
+# answers (deploy/image/engine.sh, stopped again afterwards), base images from Debian packages
+# (deploy/image/build_bases.sh), the Dockerfile built on them, one container on the local PostgreSQL, and
+# docker-compose.yml with one of two app containers SIGKILLed. As root; needs docker.io, docker-compose,
+# debootstrap and npm. Figures in var/image/. IMAGE_BUILD=--no-cache rebuilds every step.
+# Debian's docker CLI builds with BuildKit by itself; another one needs the buildx plugin.
+DOCKER ?= $(shell docker buildx version >/dev/null 2>&1 || ! test -x /usr/bin/docker && echo docker || echo /usr/bin/docker)
+IMAGE_BUILD ?=
+.PHONY: image-test image-clean
+
+image-test: setup
+	@host=$$(DOCKER=$(DOCKER) deploy/image/engine.sh start) || exit 1; \
+	export DOCKER=$(DOCKER) DOCKER_HOST=$$host; status=0; \
+	{ deploy/image/build_bases.sh && $(PY) -m tests.deploy.image build $(IMAGE_BUILD) && \
+	  INTERJECT_IMAGE=1 $(VENV)/bin/pytest -m image -s tests/deploy; } || status=$$?; \
+	DOCKER=$(DOCKER) deploy/image/engine.sh stop; exit $$status
+
+# Deletes the engine's images and build cache (several GB under /var/lib/interject-image).
+image-clean:
+	DOCKER=$(DOCKER) deploy/image/engine.sh purge

@@ -60,6 +60,8 @@ if ! have "interject-local/debian:$SUITE"; then
     --change 'ENV LANG=C.UTF-8' --change 'CMD ["bash"]' - "interject-local/debian:$SUITE"
   rm -rf "$rootfs"
   trap - EXIT
+else
+  echo "kept interject-local/debian:$SUITE"
 fi
 build "interject-local/python:3.11-$SUITE" bases/python.Dockerfile bases
 
@@ -80,6 +82,8 @@ if ! have "interject-local/node:20-$SUITE"; then
   build "interject-local/node:20-$SUITE" "$context/node.Dockerfile" "$context"
   rm -rf "$context"
   trap - EXIT
+else
+  echo "kept interject-local/node:20-$SUITE"
 fi
 
 build "interject-local/postgres:15-$SUITE" bases/postgres.Dockerfile bases

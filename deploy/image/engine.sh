@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # A Docker engine of its own for `make image-test`: `engine.sh start` prints the DOCKER_HOST to use and
-# starts dockerd there unless one answers already; `engine.sh stop` stops only a dockerd this script started.
+# starts dockerd there unless one answers already; `engine.sh stop` stops only a dockerd this script started;
+# `engine.sh purge` stops it and deletes its images and build cache (make image-clean).
 # The sandbox's engine runs without iptables and without the default bridge (--bridge=none); user-defined
 # networks (compose's) still work. overlay2 is tried first, vfs (a full copy per layer) if overlay2 fails.
 set -euo pipefail
@@ -51,5 +52,13 @@ case ${1:-} in
     echo "$DOCKER_HOST"
     ;;
   stop) stop ;;
-  *) echo "usage: $0 start|stop" >&2; exit 2 ;;
+  purge)
+    stop
+    if answers; then
+      echo "a dockerd this script did not start answers at $DOCKER_HOST: stop it first" >&2
+      exit 1
+    fi
+    rm -rf "$WORK"
+    ;;
+  *) echo "usage: $0 start|stop|purge" >&2; exit 2 ;;
 esac
