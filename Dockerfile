@@ -33,9 +33,10 @@ COPY pyproject.toml requirements.lock README.md ./
 COPY backend/ backend/
 COPY models/ models/
 COPY analysis/ analysis/
-COPY study_protocols/ study_protocols/
 RUN --mount=type=secret,id=pip.conf,target=/etc/pip.conf --mount=type=secret,id=ca-certificates.crt \
     pip install -c requirements.lock -e .
+# Protocols are data read at run time: after the install, so editing one rebuilds no dependency layer.
+COPY study_protocols/ study_protocols/
 COPY --from=frontend /app/frontend/dist frontend/dist
 # The server's settings after the installs, so that changing one keeps their layers. The code is read-only to
 # the server's user (its home, /app, too): only /app/var and /tmp are writable.

@@ -227,6 +227,10 @@ def build(tag: str = IMAGE, no_cache: bool = False, log: Path | None = None) -> 
     log.write_text(result.stdout + result.stderr, encoding="utf-8")
     if result.returncode != 0:
         raise RuntimeError(f"docker build failed ({result.returncode}); the log is {log}:\n{result.stderr[-4000:]}")
+    # The image this tag had before (untagged now) and its build cache hold a whole dependency layer each:
+    # gigabytes within a few builds. The cache of the newest build stays (the next build reuses it).
+    docker("image", "prune", "--force", timeout=300)
+    docker("builder", "prune", "--force", "--keep-storage", "2GB", timeout=300)
     cached = len(re.findall(r"^#\d+ CACHED$", result.stderr, re.MULTILINE))
     figures = {
         "image": tag,

@@ -1,8 +1,9 @@
 """docker-compose.yml, checked as data: services, images and build contexts, environment, ports, health
 checks, volumes and start order; and the nginx template it mounts (placeholders, WebSocket upgrade).
 
-Docker cannot run on the machines the tests run on, so the file is parsed and checked against the code
-it deploys (settings names, the health route, the Dockerfile's port, the migration command).
+These checks need no Docker engine, so ``make test`` runs them: the file is parsed and checked against the
+code it deploys (settings names, the health route, the Dockerfile's port, the migration command).
+``make image-test`` (tests/deploy/test_image.py) also has Compose validate the file and run it.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ def _environment(service: dict[str, Any]) -> dict[str, str]:
 
 
 def test_the_services_and_what_each_is_built_from(compose: dict[str, Any]):
+    # no top-level `name:`: Compose v1 (Debian's docker-compose) refuses it; COMPOSE_PROJECT_NAME names the project
+    assert set(compose) == {"x-interject-environment", "services", "volumes"}
+    assert "COMPOSE_PROJECT_NAME=interject" in ENV_EXAMPLE.read_text().splitlines()
     services = compose["services"]
     assert set(services) == {"db", "migrate", "app", "proxy"}
     assert services["db"]["image"].startswith("postgres:")
