@@ -89,3 +89,4 @@ fi
 build "interject-local/postgres:15-$SUITE" bases/postgres.Dockerfile bases
 build "interject-local/nginx:1.22-$SUITE" bases/nginx.Dockerfile bases
 "$DOCKER" image ls --format '{{.Repository}}:{{.Tag}} {{.Size}}' 'interject-local/*'
+echo "base images: ${SECONDS} s"
