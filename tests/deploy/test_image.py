@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import secrets
 import shutil
 import socket
@@ -44,7 +45,6 @@ from tests.deploy.image import FIGURES, IMAGE, NGINX_BASE, POSTGRES_BASE, docker
 from tests.deploy.participants import run_participant
 from tests.protocols import FINAL_SURVEY, small_protocol
 from tests.server.conftest import ADMIN_TOKEN
-from tests.server.live import free_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.image]
 
@@ -142,7 +142,7 @@ def test_the_image_is_unprivileged_checked_and_carries_no_build_tools_caches_or_
 def test_one_container_migrates_the_local_database_and_serves_a_participant(
     image: str, postgres_url: str, protocol_file: Path
 ):
-    port = free_port()
+    port = _listen_ports(1)
     env = {
         "INTERJECT_DATABASE_URL": postgres_url,
         "INTERJECT_HOST": "127.0.0.1",
@@ -226,75 +226,83 @@ def test_compose_accepts_the_file_and_enforces_its_required_settings(tmp_path: P
         assert refused.returncode != 0 and f"set {missing}" in refused.stderr, (missing, refused.stderr)
 
 
-def _free_port_pair() -> int:
-    """A free loopback port whose successor is free too (the app instances' published range)."""
-    for _ in range(50):
-        port = free_port()
-        with socket.socket() as probe:
-            try:
-                probe.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-        return port
-    raise RuntimeError("no two consecutive free ports")
+def _listen_ports(count: int) -> int:
+    """The first of ``count`` consecutive ports free on every interface, below the ephemeral range.
+
+    Docker publishes them some 40 s later (the proxy's on 0.0.0.0); an ephemeral port (what binding port 0
+    gives) may be some outgoing connection's by then.
+    """
+    try:
+        low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        low = 32768
+    rng = random.Random()
+    for _ in range(200):
+        first = rng.randrange(20000, low - count)
+        try:
+            for port in range(first, first + count):
+                with socket.socket() as probe:
+                    probe.bind(("0.0.0.0", port))
+        except OSError:
+            continue
+        return first
+    raise RuntimeError(f"no {count} consecutive free ports")
 
 
 @pytest.fixture
 def compose_stack(image: str, tmp_path: Path, protocol_file: Path) -> Iterator[dict]:
     """docker-compose.yml with the local db and proxy images, the test study, two app instances, started."""
     project = f"interject-it-{secrets.token_hex(3)}"
-    db_port, http_port, app_port = free_port(), free_port(), _free_port_pair()
-    override = tmp_path / "compose.local.yml"
-    mount = f"{protocol_file}:{PROTOCOL_IN_IMAGE}:ro"
-    override.write_text(
-        yaml.safe_dump(
-            {
-                "services": {
-                    # Debian-package stand-ins for the official images (deploy/image/build_bases.sh)
-                    "db": {"image": POSTGRES_BASE, "ports": [f"127.0.0.1:{db_port}:5432"]},
-                    "proxy": {"image": NGINX_BASE},
-                    "migrate": {"volumes": [mount]},
-                    "app": {"volumes": [mount]},
-                }
-            }
-        ),
-        encoding="utf-8",
-    )
-    env = {
-        **REQUIRED,
-        "INTERJECT_PUBLIC_URL": f"http://127.0.0.1:{http_port}",
-        "INTERJECT_ALLOW_INSECURE_HTTP": "true",
-        "INTERJECT_IMAGE_TAG": image.split(":", 1)[1],
-        "INTERJECT_PROTOCOL": Path(PROTOCOL_IN_IMAGE).name,
-        "INTERJECT_EPISODE_WORKERS": "1",
-        "INTERJECT_EPISODE_LEASE_S": str(LEASE_S),
-        "INTERJECT_HTTP_PORT": str(http_port),
-        "INTERJECT_APP_PORTS": f"{app_port}-{app_port + 1}",
-    }
-    empty_env = tmp_path / "empty.env"
+    empty_env = tmp_path / "empty.env"  # so that no .env of the checkout is read
     empty_env.write_text("", encoding="utf-8")
+    override = tmp_path / "compose.local.yml"
     files = [PROJECT_ROOT / "docker-compose.yml", override]
-    stack = {"project": project, "env": env, "files": files, "http_port": http_port, "db_port": db_port}
+    stack: dict = {"project": project}
 
     def compose(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-        return _compose(project, env, "--env-file", str(empty_env), *args, files=files, timeout=timeout)
+        return _compose(project, stack["env"], "--env-file", str(empty_env), *args, files=files, timeout=timeout)
 
     stack["compose"] = compose
-    started = time.monotonic()
     try:
-        up = compose("--profile", "proxy", "up", "-d", "--no-build", "--scale", "app=2", timeout=600)
-        stack["up_s"] = round(time.monotonic() - started, 1)
-        stack["up"] = up
+        for _ in range(3):  # a port taken between the choice and the start: choose again
+            db_port, http_port, app_port = _listen_ports(1), _listen_ports(1), _listen_ports(2)
+            mount = f"{protocol_file}:{PROTOCOL_IN_IMAGE}:ro"
+            services = {
+                # Debian-package stand-ins for the official images (deploy/image/build_bases.sh)
+                "db": {"image": POSTGRES_BASE, "ports": [f"127.0.0.1:{db_port}:5432"]},
+                "proxy": {"image": NGINX_BASE},
+                "migrate": {"volumes": [mount]},
+                "app": {"volumes": [mount]},
+            }
+            override.write_text(yaml.safe_dump({"services": services}), encoding="utf-8")
+            stack["env"] = {
+                **REQUIRED,
+                "INTERJECT_PUBLIC_URL": f"http://127.0.0.1:{http_port}",
+                "INTERJECT_ALLOW_INSECURE_HTTP": "true",
+                "INTERJECT_IMAGE_TAG": image.split(":", 1)[1],
+                "INTERJECT_PROTOCOL": Path(PROTOCOL_IN_IMAGE).name,
+                "INTERJECT_EPISODE_WORKERS": "1",
+                "INTERJECT_EPISODE_LEASE_S": str(LEASE_S),
+                "INTERJECT_HTTP_PORT": str(http_port),
+                "INTERJECT_APP_PORTS": f"{app_port}-{app_port + 1}",
+            }
+            stack.update(http_port=http_port, db_port=db_port)
+            started = time.monotonic()
+            up = compose("--profile", "proxy", "up", "-d", "--no-build", "--scale", "app=2", timeout=600)
+            stack.update(up=up, up_s=round(time.monotonic() - started, 1))
+            if up.returncode == 0 or "address already in use" not in up.stderr:
+                break
+            compose("--profile", "proxy", "down", "--volumes", "--remove-orphans", "--timeout", "5", timeout=180)
         yield stack
     finally:
-        logs = compose("--profile", "proxy", "logs", "--no-color", "--tail", "40", timeout=60)
-        (tmp_path / "compose.log").write_text(logs.stdout + logs.stderr, encoding="utf-8")
         compose("--profile", "proxy", "down", "--volumes", "--remove-orphans", "--timeout", "5", timeout=180)
 
 
 def test_the_compose_stack_survives_a_killed_app_container(compose_stack: dict):
     up, compose = compose_stack["up"], compose_stack["compose"]
-    assert up.returncode == 0, up.stdout + up.stderr
+    if up.returncode != 0:
+        logs = compose("--profile", "proxy", "logs", "--no-color", "--tail", "40", timeout=60)
+        pytest.fail(f"compose up failed:\n{up.stdout}{up.stderr}\n{logs.stdout[-8000:]}")
     ids = compose("ps", "-q", "app", timeout=60).stdout.split()
     assert len(ids) == 2, compose("ps", timeout=60).stdout
     states = {cid: json.loads(docker("inspect", "--format", "{{json .State}}", cid).stdout) for cid in ids}
@@ -360,8 +368,8 @@ def test_the_compose_stack_survives_a_killed_app_container(compose_stack: dict):
         (FIGURES / "compose_kill.json").write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
         print("compose kill:", json.dumps(figures))
     except BaseException:
-        for cid in ids:
-            print(cid[:12], _logs(cid)[-3000:])
+        logs = compose("--profile", "proxy", "logs", "--no-color", "--tail", "40", timeout=60)
+        print(logs.stdout[-8000:], logs.stderr[-2000:])
         raise
     finally:
         database.dispose()
