@@ -3,7 +3,8 @@
 # starts dockerd there unless one answers already; `engine.sh stop` stops only a dockerd this script started;
 # `engine.sh purge` stops it and deletes its images and build cache (make image-clean).
 # The sandbox's engine runs without iptables and without the default bridge (--bridge=none); user-defined
-# networks (compose's) still work. overlay2 is tried first, vfs (a full copy per layer) if overlay2 fails.
+# networks (compose's) still work. overlay2 is tried first, vfs (a full copy per layer) if overlay2 fails;
+# INTERJECT_IMAGE_STORAGE names the drivers to try instead.
 set -euo pipefail
 
 WORK=${INTERJECT_IMAGE_WORK:-/var/lib/interject-image}
@@ -47,7 +48,11 @@ case ${1:-} in
   start)
     if ! answers; then
       command -v dockerd >/dev/null || { echo "no dockerd: apt-get install -y docker.io" >&2; exit 1; }
-      start_with overlay2 >&2 || start_with vfs >&2
+      started=false
+      for driver in ${INTERJECT_IMAGE_STORAGE:-overlay2 vfs}; do
+        start_with "$driver" >&2 && { started=true; break; }
+      done
+      $started || exit 1
     fi
     echo "$DOCKER_HOST"
     ;;
