@@ -29,7 +29,14 @@ start_with() { # storage driver
   echo "dockerd --storage-driver=$1 did not start:" >&2
   tail -5 "$RUN/dockerd-$1.log" >&2
   stop
+  unmount_under "$WORK/docker-$1"
   return 1
+}
+
+# A dockerd that failed to start leaves its data root mounted on itself.
+unmount_under() {
+  awk -v root="$1" '$2 == root || index($2, root "/") == 1 { print $2 }' /proc/mounts | sort -r |
+    while read -r mount; do umount "$mount"; done
 }
 
 stop() {
@@ -63,6 +70,7 @@ case ${1:-} in
       echo "a dockerd this script did not start answers at $DOCKER_HOST: stop it first" >&2
       exit 1
     fi
+    unmount_under "$WORK"
     rm -rf "$WORK"
     ;;
   *) echo "usage: $0 start|stop|purge" >&2; exit 2 ;;
