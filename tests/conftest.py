@@ -7,6 +7,9 @@
   ``ci_subset`` are the fixed part of them that CI runs (``make test-ci-subset``): enough to catch a broken
   fast path or a committed result that no longer regenerates, at a fraction of the cost.
 - ``scale`` tests run only with ``INTERJECT_SCALE=1`` (``make scale-test``).
+- ``image`` tests run only with ``INTERJECT_IMAGE=1`` (``make image-test``: they need a Docker engine).
+
+A test belongs to a group by its marker (``get_closest_marker``), never by a name in its path.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import pytest
 OPT_IN_GROUPS = {
     "expensive": ("INTERJECT_EXPENSIVE", "make test-expensive"),
     "scale": ("INTERJECT_SCALE", "make scale-test"),
+    "image": ("INTERJECT_IMAGE", "make image-test"),
 }
 
 
@@ -28,7 +32,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             continue
         skip = pytest.mark.skip(reason=f"{marker}: run with {variable}=1 ({command})")
         for item in items:
-            if marker in item.keywords:
+            if item.get_closest_marker(marker) is not None:
                 item.add_marker(skip)
 
 
