@@ -90,6 +90,7 @@ IMAGE_BUILD ?=
 .PHONY: image-test image-clean
 
 image-test: setup
+	deploy/provision.sh --image
 	@host=$$(DOCKER=$(DOCKER) deploy/image/engine.sh start) || exit 1; \
 	export DOCKER=$(DOCKER) DOCKER_HOST=$$host; status=0; \
 	{ deploy/image/build_bases.sh && $(PY) -m tests.deploy.image build $(IMAGE_BUILD) && \

@@ -10,12 +10,20 @@
 # Whatever is present is left alone, so a provisioned machine passes in well under a second. As root the
 # script installs what is missing (Debian's packages; Node.js from the npm registry, since bookworm's nodejs is
 # 18) and starts a PostgreSQL that is installed but not answering. Otherwise it stops and prints the exact
-# command that would do it. `make test` and `.ci/run` both call it; `--check` only reports.
+# command that would do it. `make test` and `.ci/run` both call it; `--check` only reports; `--image` adds
+# what `make image-test` needs (Debian's Docker engine and compose, debootstrap for the local base images).
 set -euo pipefail
 
 NODE_VERSION=20.20.2
 check_only=false
-[[ "${1:-}" == "--check" ]] && check_only=true
+image=false
+for argument in "$@"; do
+  case "$argument" in
+    --check) check_only=true ;;
+    --image) image=true ;;
+    *) echo "usage: $0 [--check] [--image]" >&2; exit 2 ;;
+  esac
+done
 
 node_ok() {
   command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1 &&
@@ -33,6 +41,11 @@ command -v python3.11 >/dev/null 2>&1 && python3.11 -c 'import venv, ensurepip' 
 command -v chromium >/dev/null 2>&1 || packages+=(chromium)
 command -v nginx >/dev/null 2>&1 || packages+=(nginx)
 command -v pg_ctlcluster >/dev/null 2>&1 || packages+=(postgresql)
+if $image; then
+  [[ -x /usr/bin/docker && -x /usr/sbin/dockerd ]] || packages+=(docker.io)
+  command -v docker-compose >/dev/null 2>&1 || packages+=(docker-compose)
+  command -v debootstrap >/dev/null 2>&1 || packages+=(debootstrap)
+fi
 need_node=false
 node_ok || need_node=true
 if $need_node && ! command -v npm >/dev/null 2>&1; then packages+=(nodejs npm); fi
@@ -51,7 +64,7 @@ if $check_only; then
   exit 1
 fi
 if [[ $(id -u) -ne 0 ]]; then
-  echo "provision: installing needs root; run: sudo $0" >&2
+  echo "provision: installing needs root; run: sudo $0 $*" >&2
   exit 1
 fi
 
