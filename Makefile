@@ -48,7 +48,7 @@ test-frontend: provision $(NODE_STAMP)
 	cd frontend && npm test
 
 test-python: provision setup frontend
-	$(VENV)/bin/pytest -n $(TEST_WORKERS)
+	$(VENV)/bin/pytest -n $(TEST_WORKERS) --durations=15
 
 # Every expensive test (the 100-seed fast-road equivalence, the full regenerations of committed results): run it
 # before a change to the road, the models or the committed results.
