@@ -10,16 +10,49 @@ from __future__ import annotations
 import ipaddress
 import os
 import secrets
+import stat
+from functools import lru_cache
 from pathlib import Path
 
+from limits import RateLimitItem, parse_many
 from pydantic import AnyHttpUrl, Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+from zxcvbn import zxcvbn
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 """The checkout that holds ``study_protocols/`` and ``var/`` (the package is installed in editable mode)."""
 
 MIN_ADMIN_TOKEN_LENGTH = 32
-_WEAK_TOKENS = frozenset({"changethis", "admin", "password", "secret", "token", "interject"})
+MIN_ADMIN_TOKEN_GUESSES_LOG10 = 24
+"""zxcvbn's estimate of the guesses an attacker needs, as a power of ten (10^24 is about 2^80): a random token
+of 32 characters or more is far above it, repetitions, sequences and words are far below."""
+_ZXCVBN_MAX_LENGTH = 100  # zxcvbn's matching grows quickly with the length; a longer token is judged by its start
+_GENERATE_HINT = "python -c 'import secrets; print(secrets.token_urlsafe(32))'"
+
+
+@lru_cache(maxsize=16)
+def token_weakness(token: str) -> str | None:
+    """Why ``token`` is too weak to guard the researcher API, or None when it is strong enough."""
+    if len(token) < MIN_ADMIN_TOKEN_LENGTH:
+        return f"shorter than {MIN_ADMIN_TOKEN_LENGTH} characters"
+    guesses = float(zxcvbn(token[:_ZXCVBN_MAX_LENGTH])["guesses_log10"])
+    if guesses < MIN_ADMIN_TOKEN_GUESSES_LOG10:
+        return f"guessable (about 10^{guesses:.0f} guesses; repeated characters, sequences or words)"
+    return None
+
+
+def loose_mode(path: Path) -> str | None:
+    """The permissions of ``path`` as octal text when its group or others may use it, else None."""
+    mode = stat.S_IMODE(path.stat().st_mode)
+    return f"{mode:o}" if mode & 0o077 else None
+
+
+def _rate_limits(value: str) -> str:
+    try:
+        parse_many(value)
+    except ValueError as exc:
+        raise ValueError(f"{value!r} is not a rate limit such as '10/minute;100/hour'") from exc
+    return value
 
 
 def is_loopback(host: str) -> bool:
@@ -80,19 +113,63 @@ class Settings(BaseSettings):
         16 * 1024, ge=256, le=1024 * 1024, description="Largest message a browser may send on the episode socket [B]."
     )
     ws_auth_timeout_s: float = Field(10.0, gt=0, le=300, description="Time a new socket has to send its token [s].")
+    request_header_timeout_s: float = Field(
+        10.0, gt=0, le=300, description="Time a client has to send a request's line and headers [s] (then 408)."
+    )
+    request_body_timeout_s: float = Field(
+        30.0, gt=0, le=600, description="Time a client has to send a request's whole body [s] (then 408)."
+    )
+    rate_limit_entries: str = Field(
+        "20/minute;200/hour",
+        description="New participants one client address may create (limits' syntax, ';' between windows); "
+        "then 429. Resumptions and synthetic links do not count.",
+    )
+    rate_limit_failed_auth: str = Field(
+        "30/minute",
+        description="Failed authentications (unknown participant, admin or link token) per client address; "
+        "past it every authentication from that address gets 429 until the window has room.",
+    )
+    rate_limit_events: str = Field(
+        "300/minute", description="Client events one participant may send (HTTP and WebSocket together); then 429."
+    )
+    max_events_per_participant: int = Field(
+        5000, ge=100, le=1_000_000, description="Client events stored per participant at most; later ones get 429."
+    )
+    session_takeover_after_s: float = Field(
+        120.0,
+        ge=0,
+        le=86400,
+        description="A re-entry (same link code or Prolific id) without the browser's current token is refused "
+        "while the participant was active this recently or drives [s]; with the token it always resumes.",
+    )
+    forwarded_allow_ips: str = Field(
+        "127.0.0.1",
+        description="Proxies trusted to name the client in X-Forwarded-For / X-Forwarded-Proto (comma-separated "
+        "addresses or networks, '*' for any): the per-address limits count the real client behind them.",
+    )
+    api_docs: bool = Field(
+        False,
+        description="Serve Swagger UI at /docs. Its scripts come from a public CDN onto the dashboard's origin, so "
+        "only on a loopback host (development); /openapi.json is always served.",
+    )
 
     @field_validator("admin_token")
     @classmethod
     def _strong_admin_token(cls, value: SecretStr | None) -> SecretStr | None:
         if value is None:
             return None
-        token = value.get_secret_value()
-        if token.lower() in _WEAK_TOKENS or len(token) < MIN_ADMIN_TOKEN_LENGTH:
+        weakness = token_weakness(value.get_secret_value())
+        if weakness is not None:
             raise ValueError(
-                f"INTERJECT_ADMIN_TOKEN must be at least {MIN_ADMIN_TOKEN_LENGTH} random characters "
-                "(leave it unset to have one generated)"
+                f"INTERJECT_ADMIN_TOKEN is {weakness}: use at least {MIN_ADMIN_TOKEN_LENGTH} random characters, "
+                f"e.g. {_GENERATE_HINT} (or leave it unset to have one generated)"
             )
         return value
+
+    @field_validator("rate_limit_entries", "rate_limit_failed_auth", "rate_limit_events")
+    @classmethod
+    def _parsable_rate_limits(cls, value: str) -> str:
+        return _rate_limits(value)
 
     @field_validator("database_url")
     @classmethod
@@ -117,7 +194,20 @@ class Settings(BaseSettings):
                 "and admin tokens would travel in clear. Put the server behind TLS and set INTERJECT_PUBLIC_URL, "
                 "or set INTERJECT_ALLOW_INSECURE_HTTP=true for a trusted network."
             )
+        if exposed and self.api_docs:
+            raise ValueError(
+                "api_docs loads Swagger UI from a public CDN onto the dashboard's origin: only on a loopback host"
+            )
         return self
+
+    def rate_limits(self, field: str) -> list[RateLimitItem]:
+        """The parsed windows of one ``rate_limit_*`` field."""
+        return parse_many(getattr(self, field))
+
+    @property
+    def serves_https(self) -> bool:
+        """Browsers reach the server over https (it sits behind TLS): HSTS is sent."""
+        return self.public_url is not None and self.public_url.scheme == "https"
 
     @property
     def resolved_database_url(self) -> str:
@@ -139,20 +229,25 @@ class Settings(BaseSettings):
         return self.var_dir / "admin_token"
 
     def ensure_admin_token(self) -> tuple[str, bool]:
-        """The admin token and whether it was generated just now (so the caller prints it once).
+        """The admin token and whether it was generated just now (so the caller shows it once).
 
         A configured token wins; otherwise the token in ``admin_token_file`` is used, or a new one is
-        written there with owner-only permissions.
+        written there with owner-only permissions. A kept file that others may read, or that holds a weak
+        token, is refused (ValueError): the token guards every participant's data.
         """
         if self.admin_token is not None:
             return self.admin_token.get_secret_value(), False
         path = self.admin_token_file
         if path.exists():
+            mode = loose_mode(path)
+            if mode is not None:
+                raise ValueError(f"{path} may be read by other users (mode {mode}): run chmod 600 {path}")
             token = path.read_text(encoding="utf-8").strip()
-            if len(token) < MIN_ADMIN_TOKEN_LENGTH:
-                raise ValueError(f"{path} holds a token shorter than {MIN_ADMIN_TOKEN_LENGTH} characters; delete it")
+            weakness = token_weakness(token)
+            if weakness is not None:
+                raise ValueError(f"{path} holds a token that is {weakness}; delete it to have a new one generated")
             return token, False
-        path.parent.mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
         token = secrets.token_urlsafe(32)
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         with os.fdopen(fd, "w", encoding="utf-8") as handle:

@@ -8,6 +8,7 @@ Select them with ``-m e2e``; screenshots go to ``var/screenshots/``.
 from __future__ import annotations
 
 import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -25,7 +26,7 @@ from backend.server.db.engine import Database
 from backend.server.settings import PROJECT_ROOT
 from tests.devmodel import export_development_network
 
-ADMIN_TOKEN = "e2e-admin-token-" + "k" * 32
+ADMIN_TOKEN = secrets.token_urlsafe(32)  # random per run, like a real one (a weak token is refused)
 CHROMIUM = os.environ.get("INTERJECT_E2E_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
     "--no-sandbox",

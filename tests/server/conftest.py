@@ -22,7 +22,8 @@ from backend.server.protocol import LoadedProtocol, load_protocol, parse_protoco
 from backend.server.settings import PROJECT_ROOT, Settings
 
 PROTOCOLS = PROJECT_ROOT / "study_protocols"
-ADMIN_TOKEN = "test-admin-token-" + "x" * 32
+ADMIN_TOKEN = secrets.token_urlsafe(32)
+"""Random per test process, like a real one (a repeated or worded token would be refused as weak)."""
 PG_ADMIN = "host=127.0.0.1 port=5432 user=postgres dbname=postgres connect_timeout=3"
 METHOD_WORDS = ("evoi", "uncertainty", "random")
 
