@@ -6,9 +6,11 @@
     ├── BadRequestError              400  malformed request (e.g. JSON that does not parse)
     ├── AuthenticationError          401  missing, unknown or replaced token
     ├── NotFoundError                404  no such study, page or episode (for this participant)
+    ├── RequestTimeoutError          408  the request's body did not arrive in time
     ├── ConflictError                409  out of order, already answered differently, already completed
     ├── PayloadTooLargeError         413  body above the configured limit
-    └── InvalidInputError            422  well-formed but invalid values (survey answers out of range, ...)
+    ├── InvalidInputError            422  well-formed but invalid values (survey answers out of range, ...)
+    └── RateLimitedError             429  too many entries, events or failed authentications (Retry-After)
 
 Every error response has the body ``{"error": code, "detail": message}`` (plus ``problems`` for 422) so
 a client can both branch on ``error`` and show ``detail``. A WebSocket closes with ``4000 + status``.
@@ -33,11 +35,19 @@ class ServerError(Exception):
     status_code: ClassVar[int] = 500
     default_code: ClassVar[str] = "server_error"
 
-    def __init__(self, detail: str, *, code: str | None = None, problems: list[dict[str, Any]] | None = None):
+    def __init__(
+        self,
+        detail: str,
+        *,
+        code: str | None = None,
+        problems: list[dict[str, Any]] | None = None,
+        headers: Mapping[str, str] | None = None,
+    ):
         super().__init__(detail)
         self.detail = detail
         self.code = code or self.default_code
         self.problems = problems
+        self.headers = dict(headers or {})
 
     @property
     def close_code(self) -> int:
@@ -60,6 +70,11 @@ class NotFoundError(ServerError):
     default_code = "not_found"
 
 
+class RequestTimeoutError(ServerError):
+    status_code = 408
+    default_code = "request_timeout"
+
+
 class ConflictError(ServerError):
     status_code = 409
     default_code = "conflict"
@@ -73,6 +88,18 @@ class PayloadTooLargeError(ServerError):
 class InvalidInputError(ServerError):
     status_code = 422
     default_code = "invalid_input"
+
+
+class RateLimitedError(ServerError):
+    """Too many requests of one kind; ``retry_after_s`` (when a window, not a quota, is full) goes in Retry-After."""
+
+    status_code = 429
+    default_code = "rate_limited"
+
+    def __init__(self, detail: str, *, code: str | None = None, retry_after_s: int | None = None):
+        headers = {"Retry-After": str(retry_after_s)} if retry_after_s is not None else None
+        super().__init__(detail, code=code, headers=headers)
+        self.retry_after_s = retry_after_s
 
 
 class ErrorPublic(BaseModel):
@@ -89,9 +116,11 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
         (400, "Malformed request"),
         (401, "Missing or unknown token"),
         (404, "Not found"),
+        (408, "The request did not arrive in time"),
         (409, "Conflict with the stored state"),
         (413, "Request body too large"),
         (422, "Invalid input"),
+        (429, "Too many requests (see Retry-After)"),
     ]
 }
 """OpenAPI description of the error responses, attached to every router."""
@@ -120,7 +149,7 @@ def _problem(error: dict[str, Any]) -> dict[str, Any]:
 
 
 async def _server_error(_: Request, exc: ServerError) -> JSONResponse:
-    return error_body(exc.status_code, exc.code, exc.detail, exc.problems)
+    return error_body(exc.status_code, exc.code, exc.detail, exc.problems, exc.headers)
 
 
 async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
@@ -132,15 +161,22 @@ async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResp
     return error_body(422, "invalid_input", f"invalid request: {summary}", problems)
 
 
+_METHODS = ("DELETE", "GET", "HEAD", "OPTIONS", "PATCH", "POST", "PUT")
+
+
 def _allowed_methods(request: Request) -> str:
-    """Every method some route serves at this path (Starlette names only the first matching route's)."""
-    methods: set[str] = set()
-    for route in request.app.router.routes:
-        match, _ = route.matches({**request.scope, "method": "GET"})
-        route_methods = getattr(route, "methods", None)
-        if match is not Match.NONE and route_methods:
-            methods |= set(route_methods)
-    return ", ".join(sorted(methods))
+    """Every method some route serves at this path.
+
+    Each method is tried against the routes' own matching (``BaseRoute.matches``), so routes inside
+    included routers count too: they expose no ``methods`` of their own.
+    """
+    routes = request.app.router.routes
+    allowed = [
+        method
+        for method in _METHODS
+        if any(route.matches({**request.scope, "method": method})[0] is Match.FULL for route in routes)
+    ]
+    return ", ".join(allowed)
 
 
 async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
