@@ -6,23 +6,13 @@ block surveys are named by their block label only ("Car B").
 
 from __future__ import annotations
 
-import math
 from datetime import datetime
 from typing import Annotated, Literal
 
-from pydantic import (
-    BaseModel,
-    BeforeValidator,
-    ConfigDict,
-    Field,
-    StrictBool,
-    StrictFloat,
-    StrictInt,
-    StrictStr,
-    field_validator,
-)
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, StrictStr
 
 from backend.server.protocol import SurveyItem
+from backend.server.text import CLEAN_TEXT, FiniteFloat, SafeInt
 
 
 def _not_a_bool(value: object) -> object:
@@ -42,7 +32,8 @@ ItemKey = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,39}$")]
 PageTime = Annotated[
     float, Field(ge=0, le=7 * 24 * 3600 * 1000, strict=True, description="Time the page was open [ms].")
 ]
-AnswerValue = StrictInt | StrictFloat | Annotated[StrictStr, Field(max_length=5000)]
+AnswerValue = SafeInt | FiniteFloat | Annotated[StrictStr, Field(max_length=5000), CLEAN_TEXT]
+"""A survey answer: a number JSON represents exactly, or text (normalised: backend/server/text.py)."""
 
 
 class RequestModel(BaseModel):
@@ -74,6 +65,11 @@ class EntryCreate(RequestModel):
     study_id: ExternalId | None = Field(None, description="STUDY_ID of the study link.")
     session_id: ExternalId | None = Field(None, description="SESSION_ID of the study link.")
     link_code: Code | None = Field(None, description="Code of a one-time link.")
+    resume_token: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,200}$")] | None = Field(
+        None,
+        description="The token this browser holds from an earlier entry: the proof that lets a re-entry (same "
+        "link code or Prolific id) resume while the participant is active elsewhere.",
+    )
 
 
 class ConsentPagePublic(BaseModel):
@@ -162,14 +158,6 @@ class SurveyCreate(RequestModel):
     )
     page_time_ms: PageTime | None = None
 
-    @field_validator("answers")
-    @classmethod
-    def _finite(cls, answers: dict[str, int | float | str]) -> dict[str, int | float | str]:
-        for key, value in answers.items():
-            if isinstance(value, float) and not math.isfinite(value):
-                raise ValueError(f"answer to {key!r} is not a finite number")
-        return answers
-
 
 class PageAckCreate(RequestModel):
     page_time_ms: PageTime | None = None
@@ -188,7 +176,8 @@ class EpisodePublic(BaseModel):
 ClientEventKind = Literal[
     "page_view", "focus", "blur", "hidden", "visible", "reconnect", "resize", "fullscreen_enter", "fullscreen_exit"
 ]
-DetailValue = StrictBool | StrictInt | StrictFloat | Annotated[StrictStr, Field(max_length=200)] | None
+DetailValue = StrictBool | SafeInt | FiniteFloat | Annotated[StrictStr, Field(max_length=200), CLEAN_TEXT] | None
+DetailKey = Annotated[str, Field(max_length=40), CLEAN_TEXT]
 
 
 ClientTime = Annotated[float, Field(ge=0, le=1e14, strict=True, description="Client clock, Unix epoch [ms].")]
@@ -200,7 +189,7 @@ class ClientEventCreate(RequestModel):
     page_id: PageId | None = None
     episode_id: OpaqueId | None = None
     client_time_ms: ClientTime | None = None
-    detail: dict[Annotated[str, Field(max_length=40)], DetailValue] | None = Field(None, max_length=20)
+    detail: dict[DetailKey, DetailValue] | None = Field(None, max_length=20)
 
 
 class ClientEventsCreate(RequestModel):
@@ -287,7 +276,7 @@ class ParticipantAdminPublic(BaseModel):
 
 class LinkCreate(RequestModel):
     count: Annotated[int, Field(ge=1, le=500), NOT_A_BOOL] = 1
-    note: Annotated[str, Field(max_length=200)] | None = None
+    note: Annotated[str, Field(max_length=200), CLEAN_TEXT] | None = None
     synthetic: StrictBool = Field(
         False,
         description="Links for simulated participants (interject bots): whoever enters is marked synthetic, and "
@@ -338,3 +327,4 @@ class TableDocPublic(BaseModel):
 
 class DataDictionaryPublic(BaseModel):
     tables: list[TableDocPublic]
+    formats: dict[str, str] = Field(description="How each export format encodes values (csv, parquet, text).")

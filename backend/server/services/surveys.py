@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,13 +24,21 @@ class CheckedAnswer:
         return self.number if self.number is not None else self.text
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def _check(item: SurveyItem, value: Any) -> CheckedAnswer | str:
-    """The stored answer, or why ``value`` is not an answer to ``item``."""
+    """The stored answer, or why ``value`` is not an answer to ``item``.
+
+    Numbers are compared with the item's bounds before anything converts or formats them (an integer of
+    hundreds of digits must get its 422, not an OverflowError); messages name the bounds, never the value.
+    """
     if isinstance(item, LikertItem):
         if not isinstance(value, int) or isinstance(value, bool):
             return f"a whole number from 1 to {item.points} is expected"
         if not 1 <= value <= item.points:
-            return f"{value} is outside 1..{item.points}"
+            return f"the answer is outside 1..{item.points}"
         return CheckedAnswer(item.id, item.kind, number=float(value))
     if isinstance(item, ChoiceItem):
         allowed = [option.value for option in item.options]
@@ -37,12 +46,12 @@ def _check(item: SurveyItem, value: Any) -> CheckedAnswer | str:
             return f"one of {', '.join(allowed)} is expected"
         return CheckedAnswer(item.id, item.kind, text=value)
     if isinstance(item, NumberItem):
-        if not isinstance(value, int | float) or isinstance(value, bool):
+        if not _is_number(value):
             return "a number is expected"
-        if item.integer and float(value) != int(value):
-            return "a whole number is expected"
         if not item.min <= value <= item.max:
-            return f"{value:g} is outside {item.min:g}..{item.max:g}"
+            return f"the answer is outside {item.min:g}..{item.max:g}"
+        if item.integer and isinstance(value, float) and not value.is_integer():
+            return "a whole number is expected"
         return CheckedAnswer(item.id, item.kind, number=float(value))
     if isinstance(item, TextItem):
         if not isinstance(value, str):

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr, TypeAdapter
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
 
-from backend.server.schemas import ClientEventKind
+from backend.server.schemas import ClientEventKind, DetailKey, DetailValue
 
 PROTOCOL_VERSION = 2
 SCHEMA_PATH = Path(__file__).resolve().parent / "stream.schema.json"
@@ -43,7 +43,6 @@ Side = Literal["left", "right"]
 QueryId = Annotated[str, Field(pattern=r"^q[0-9]{1,6}-[0-9]{1,3}$", description="Query id: q<step>-<sub>.")]
 ClientTime = Annotated[float, Field(ge=0, le=1e14, strict=True, description="Client clock, Unix epoch [ms].")]
 ClientKey = Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")]
-DetailValue = StrictBool | StrictInt | StrictFloat | Annotated[StrictStr, Field(max_length=200)] | None
 
 
 def query_id(step: int, sub: int) -> str:
@@ -68,7 +67,7 @@ class AuthMessage(_ClientModel):
     """First message of every connection: the participant token (kept out of the URL and the access logs)."""
 
     type: Literal["auth"]
-    token: Annotated[str, Field(min_length=1, max_length=200)]
+    token: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,200}$", description="URL-safe base64, as issued.")]
     protocol_version: Literal[2] = Field(PROTOCOL_VERSION, description="The message schema the client speaks.")
 
 
@@ -96,7 +95,7 @@ class EventMessage(_ClientModel):
     event_id: ClientKey
     kind: ClientEventKind
     client_time_ms: ClientTime | None = None
-    detail: dict[Annotated[str, Field(max_length=40)], DetailValue] | None = Field(None, max_length=20)
+    detail: dict[DetailKey, DetailValue] | None = Field(None, max_length=20)
 
 
 ClientMessage = Annotated[AuthMessage | StartMessage | AnswerMessage | EventMessage, Field(discriminator="type")]
