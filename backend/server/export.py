@@ -2,6 +2,12 @@
 
 Every exported row carries ``study_slug`` and ``protocol_sha256``, so a file separated from its bundle
 still says which protocol produced it. Secrets (token and code hashes) are never exported.
+
+Text is what participants typed, so exports treat it as hostile (OWASP, "CSV Injection"): in both formats
+text cells lose control characters but tab and line breaks (a NUL cuts a value short in the tools that
+read it); in CSV, where a spreadsheet would evaluate a cell that begins with ``=``, ``+``, ``-``, ``@``, a tab
+or a carriage return as a formula, such a cell is prefixed with a single quote (``'``) and every text cell
+is quoted. Parquet keeps the text otherwise exact: no spreadsheet evaluates it, and analyses read it.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from backend.server.db.models import (
     SurveyAnswer,
 )
 from backend.server.schemas import ColumnDocPublic, DataDictionaryPublic, TableDocPublic
+from backend.server.text import CONTROL_CHARACTERS
 
 Scope = Callable[[Select[Any], int], Select[Any]]
 
@@ -162,6 +169,18 @@ class ExportFormat(enum.StrEnum):
 
 MEDIA_TYPES = {ExportFormat.CSV: "text/csv", ExportFormat.PARQUET: "application/vnd.apache.parquet"}
 
+FORMULA_TRIGGERS = ("=", "+", "-", "@", "\t", "\r")
+"""First characters that make a spreadsheet evaluate a CSV cell (OWASP's list)."""
+
+FORMAT_NOTES = {
+    "csv": "UTF-8, a header row, ISO 8601 timestamps (UTC), empty cells for missing values; every text cell is "
+    "quoted, and a text cell that would begin with =, +, -, @, a tab or a carriage return begins with a single "
+    "quote (') instead, so that no spreadsheet runs it as a formula (strip that quote to recover the text).",
+    "parquet": "Typed columns with each column's description in its field metadata; text exactly as stored.",
+    "text": "In both formats text has no control characters but tab, line feed and carriage return.",
+}
+"""How the export formats encode values (part of the data dictionary)."""
+
 STAMPS = [
     ("study_slug", "The study's URL name."),
     ("protocol_sha256", "Hex sha256 of the protocol text that produced this row."),
@@ -196,10 +215,28 @@ def _cell(value: Any, column: Any) -> Any:
     if value is None:
         return None
     if isinstance(column.type, JSON):
-        return json.dumps(value, separators=(",", ":"))
+        return json.dumps(value, separators=(",", ":"))  # escapes control characters itself
     if isinstance(value, enum.Enum):
         return value.value
+    if isinstance(value, str):
+        return CONTROL_CHARACTERS.sub("", value)
     return value
+
+
+def neutralise_formula(text: str | None) -> str | None:
+    """``text`` as a CSV cell no spreadsheet evaluates: prefixed with ``'`` when it begins like a formula."""
+    if text is not None and text.startswith(FORMULA_TRIGGERS):
+        return "'" + text
+    return text
+
+
+def _spreadsheet_safe(table: pa.Table) -> pa.Table:
+    """The table with every text column's formula-like cells neutralised (for CSV)."""
+    for index, field in enumerate(table.schema):
+        if pa.types.is_string(field.type):
+            cells = [neutralise_formula(text) for text in table.column(index).to_pylist()]
+            table = table.set_column(index, field, pa.array(cells, type=field.type))
+    return table
 
 
 def _schema(spec: ExportTable) -> pa.Schema:
@@ -230,7 +267,7 @@ def encode(table: pa.Table, fmt: ExportFormat) -> bytes:
     """CSV (header row, ISO timestamps) or Parquet bytes of a table."""
     buffer = io.BytesIO()
     if fmt is ExportFormat.CSV:
-        pa_csv.write_csv(table, buffer)
+        pa_csv.write_csv(_spreadsheet_safe(table), buffer, pa_csv.WriteOptions(quoting_style="needed"))
     else:
         pq.write_table(table, buffer)
     return buffer.getvalue()
@@ -250,7 +287,7 @@ def data_dictionary() -> DataDictionaryPublic:
             for column in spec.columns
         ]
         tables.append(TableDocPublic(name=spec.name, description=spec.description, columns=columns))
-    return DataDictionaryPublic(tables=tables)
+    return DataDictionaryPublic(tables=tables, formats=FORMAT_NOTES)
 
 
 def export_bundle(session: Session, study: Study, now: datetime) -> bytes:
