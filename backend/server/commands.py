@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
+from typing import TextIO
 
 import typer
 
-from backend.server.protocol import ProtocolError, load_protocol, protocol_json_schema_text
+from backend.server.protocol import Protocol, ProtocolError, load_protocol, protocol_json_schema_text
+
+
+def protocol_warnings(protocol: Protocol) -> list[str]:
+    """What a protocol allows that the server will refuse (it still loads: the study may run without it)."""
+    warnings = []
+    if protocol.entry.prolific and protocol.entry.prolific_study_id is None:
+        warnings.append(
+            "entry.prolific is on but entry.prolific_study_id is not set: Prolific links are refused until it "
+            "names your Prolific study's id (the STUDY_ID in its links)"
+        )
+    return warnings
 
 
 def validate_protocol_file(path: Path) -> int:
@@ -25,6 +38,8 @@ def validate_protocol_file(path: Path) -> int:
         f"{protocol.episodes.per_condition} episode(s) of {protocol.episodes.duration_s:g} s "
         f"({minutes:.1f} min of driving per participant), sha256 {loaded.sha256}"
     )
+    for warning in protocol_warnings(protocol):
+        typer.echo(f"{path}: warning: {warning}", err=True)
     return 0
 
 
@@ -71,6 +86,23 @@ def current_database_command(db: str | None) -> int:
     return 0 if current == head else 1
 
 
+def announce_admin_token(token: str, created: bool, path: Path, configured: bool, out: TextIO) -> None:
+    """Say where the admin token is; show a token generated just now only on an interactive terminal.
+
+    Anything else (a log file, journald, a container's log) would keep the researcher's key in clear.
+    """
+    if configured:
+        return
+    if not created:
+        typer.echo(f"  admin token: in {path}", file=out)
+    elif out.isatty():
+        typer.echo(f"  admin token (generated now, shown once, kept in {path} with mode 600): {token}", file=out)
+    else:
+        typer.echo(
+            f"  admin token: generated now into {path} (mode 600); not shown, the output is no terminal", file=out
+        )
+
+
 def _fail(message: str) -> typer.Exit:
     typer.echo(f"interject serve: {message}", err=True)
     return typer.Exit(2)
@@ -81,8 +113,9 @@ def serve(protocol: Path | None, db: str | None, host: str | None, port: int | N
     import uvicorn
     from pydantic import ValidationError
 
-    from backend.server.app import create_app
+    from backend.server.app import DOCS_PATH, create_app
     from backend.server.services.studies import StudyChangedError
+    from backend.server.serving import header_timeout_protocol, log_config
     from backend.server.settings import Settings
     from models.artifacts import ArtifactError
     from models.driving.artifact import read_manifest
@@ -115,10 +148,21 @@ def serve(protocol: Path | None, db: str | None, host: str | None, port: int | N
         )
     if entry.links:
         typer.echo(f"  one-time links: POST {base}/api/v1/admin/studies/{slug}/links")
-    typer.echo(f"  researcher link: {base}/admin   (API: {base}/docs)")
+    api = f"{base}{DOCS_PATH}" if settings.api_docs else f"{base}/openapi.json"
+    typer.echo(f"  researcher link: {base}/admin   (API: {api})")
     typer.echo(f"  driving model: {settings.model_dir} (sha256 {manifest['sha256'][:12]})")
-    if created:
-        typer.echo(f"  admin token (generated now, kept in {settings.admin_token_file}): {token}")
-    elif settings.admin_token is None:
-        typer.echo(f"  admin token: in {settings.admin_token_file}")
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info", ws_max_size=settings.max_body_bytes)
+    for warning in protocol_warnings(loaded.protocol):
+        typer.echo(f"  warning: {warning}")
+    announce_admin_token(token, created, settings.admin_token_file, settings.admin_token is not None, sys.stdout)
+    sys.stdout.flush()
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        log_config=log_config(),
+        ws_max_size=settings.max_body_bytes,
+        http=header_timeout_protocol(settings.request_header_timeout_s),
+        proxy_headers=True,
+        forwarded_allow_ips=settings.forwarded_allow_ips,
+    )

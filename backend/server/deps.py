@@ -2,7 +2,8 @@
 
 ``SessionDep`` is one session per request, a writer (SQLite ``BEGIN IMMEDIATE``) for every method but
 GET/HEAD; ``ParticipantDep`` resolves the bearer token to the participant it belongs to, so a route can
-only ever touch that participant's data; ``AdminDep`` guards the researcher API.
+only ever touch that participant's data; ``AdminDep`` guards the researcher API. Both count failed
+tokens against the client's address (backend/server/ratelimit.py): past its budget, 429.
 """
 
 from __future__ import annotations
@@ -20,12 +21,12 @@ from sqlalchemy.orm import Session
 from backend.server.db.base import utcnow
 from backend.server.db.models import Participant
 from backend.server.errors import AuthenticationError
+from backend.server.ratelimit import client_address
 from backend.server.services.context import ParticipantContext, load_context
 from backend.server.state import ServerState
 from backend.server.tokens import digest
 
 _READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
-_MAX_TOKEN_LENGTH = 200
 
 participant_bearer = HTTPBearer(
     auto_error=False, scheme_name="ParticipantToken", description="The token returned by enter_study."
@@ -38,6 +39,14 @@ def get_state(request: Request) -> ServerState:
 
 
 StateDep = Annotated[ServerState, Depends(get_state)]
+
+
+def get_client(request: Request) -> str:
+    """The client's address (the real one behind a trusted proxy), which the per-address budgets count."""
+    return client_address(request.client)
+
+
+ClientDep = Annotated[str, Depends(get_client)]
 
 
 def get_session(request: Request, state: StateDep) -> Iterator[Session]:
@@ -59,8 +68,6 @@ NowDep = Annotated[datetime, Depends(get_now)]
 def _bearer(credentials: HTTPAuthorizationCredentials | None, who: str) -> str:
     if credentials is None or not credentials.credentials:
         raise AuthenticationError(f"missing {who} token: send 'Authorization: Bearer <token>'", code="missing_token")
-    if len(credentials.credentials) > _MAX_TOKEN_LENGTH:
-        raise AuthenticationError(f"unknown {who} token", code="unknown_token")
     return credentials.credentials
 
 
@@ -69,15 +76,18 @@ def get_participant(
     state: StateDep,
     session: SessionDep,
     now: NowDep,
+    client: ClientDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(participant_bearer)],
 ) -> ParticipantContext:
     token = _bearer(credentials, "participant")
+    state.limits.check_authentication(client)
     writing = request.method not in _READ_METHODS
     query = select(Participant).where(Participant.token_sha256 == digest(token))
     if writing:
         query = query.with_for_update()  # one participant's concurrent submissions queue (PostgreSQL)
     participant = session.scalars(query).one_or_none()
     if participant is None:
+        state.limits.record_failed_authentication(client)
         raise AuthenticationError(
             "unknown or replaced participant token (entering again issues a new one)", code="unknown_token"
         )
@@ -90,10 +100,14 @@ ParticipantDep = Annotated[ParticipantContext, Depends(get_participant)]
 
 
 def require_admin(
-    state: StateDep, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(admin_bearer)]
+    state: StateDep,
+    client: ClientDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(admin_bearer)],
 ) -> None:
     token = _bearer(credentials, "admin")
+    state.limits.check_authentication(client)
     if not secrets.compare_digest(token.encode(), state.admin_token.encode()):
+        state.limits.record_failed_authentication(client)
         raise AuthenticationError("wrong admin token", code="unknown_token")
 
 

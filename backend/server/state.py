@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from backend.server.db.engine import Database
+from backend.server.ratelimit import RateLimits
 from backend.server.services.studies import ProtocolCache
 from backend.server.settings import Settings
 
@@ -21,5 +22,7 @@ class ServerState:
     admin_token: str
     study_slug: str
     """The study registered from the protocol file at start."""
+    limits: RateLimits
+    """Per-address and per-participant budgets (entries, failed authentications, events)."""
     episodes: EpisodeService | None = None
     """Simulation workers and running episodes (started by the app's lifespan)."""

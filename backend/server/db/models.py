@@ -331,7 +331,11 @@ class Query(Base):
     chosen_side: Mapped[ScreenSide | None] = mapped_column(
         _enum(ScreenSide, "screen_side"), comment="Side of the screen they picked."
     )
-    response_time_ms: Mapped[float | None] = mapped_column(Float, comment="From options shown to answer [ms].")
+    response_time_ms: Mapped[float | None] = mapped_column(
+        Float,
+        comment="From options shown to answer [ms]: the browser's measure when it lies within the server's "
+        "(shown_at to answered_at), else the server's.",
+    )
     shown_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, comment="When the options were sent [UTC].")
     answered_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="When the answer was stored [UTC].")
     belief_before: Mapped[list[float]] = mapped_column(JSON, comment="Posterior before the answer.")

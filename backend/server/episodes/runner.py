@@ -30,6 +30,7 @@ from backend.server.errors import (
     ConflictError,
     InvalidInputError,
     PayloadTooLargeError,
+    RateLimitedError,
     ServerError,
 )
 from backend.server.state import ServerState
@@ -369,10 +370,24 @@ class EpisodeRunner:
             elif isinstance(message, AnswerMessage):
                 await self._on_answer(message)
             elif isinstance(message, EventMessage):
-                await asyncio.to_thread(store.record_event, self.db, self.access, message, utcnow())
+                await self._on_event(message)
             elif isinstance(message, AuthMessage):
                 error = ConflictError("this connection is authenticated already", code="already_authenticated")
                 await self._refuse(error)
+
+    async def _on_event(self, message: EventMessage) -> None:
+        try:
+            await asyncio.to_thread(
+                store.record_event,
+                self.db,
+                self.access,
+                message,
+                utcnow(),
+                self.state.limits,
+                self.settings.max_events_per_participant,
+            )
+        except RateLimitedError as exc:  # refused and not stored; the drive goes on
+            await self._refuse(exc)
 
     async def _on_answer(self, message: AnswerMessage) -> None:
         if message.answered_at_ms < message.shown_at_ms:

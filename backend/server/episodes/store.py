@@ -37,8 +37,10 @@ from backend.server.episodes import lease
 from backend.server.episodes.spec import DecisionOut, EpisodeSpec, FeatureRow, FrameRow, StoredDecision
 from backend.server.errors import AuthenticationError, ConflictError
 from backend.server.protocol import Condition, Protocol
+from backend.server.ratelimit import RateLimits
 from backend.server.services.context import load_context
 from backend.server.services.episodes import finish_episode, participant_episode
+from backend.server.services.events import check_event_quota
 from backend.server.services.studies import ProtocolCache
 from backend.server.tokens import digest
 from backend.server.ws.messages import EventMessage
@@ -272,6 +274,17 @@ def _query(session: Session, episode_id: int, step: int, sub: int) -> Query | No
     ).one_or_none()
 
 
+def bounded_response_time_ms(client_ms: float, shown_at: datetime, received_at: datetime) -> float:
+    """The response time to store: the browser's measure when it fits in the server's, else the server's.
+
+    The browser shows the options after the server sent them and answers before the server receives the
+    answer, so its interval lies within the server's (``shown_at`` to ``received_at``). A client figure
+    outside that (a slow clock, or a client that reports what it likes) is replaced by the server's own.
+    """
+    server_ms = max(0.0, (received_at - shown_at).total_seconds() * 1000)
+    return client_ms if 0 <= client_ms <= server_ms else server_ms
+
+
 def commit_answer(
     db: Database,
     episode_id: int,
@@ -279,7 +292,7 @@ def commit_answer(
     step: int,
     sub: int,
     side: str,
-    response_time_ms: float,
+    client_response_time_ms: float,
     answer_id: str,
     belief_after: dict[int, list[float]] | None,
     now: datetime,
@@ -288,7 +301,8 @@ def commit_answer(
 
     ``belief_after`` is None when the runner has no open query there: then only a resend of the stored
     answer is accepted (a duplicate); anything else is refused (409). A process that lost the lease stores
-    nothing and acknowledges nothing (:class:`.lease.LeaseLostError`).
+    nothing and acknowledges nothing (:class:`.lease.LeaseLostError`). The response time stored is bounded
+    by the server's clock (:func:`bounded_response_time_ms`).
     """
     with db.session(write=True) as session:
         lease.hold(session, episode_id, owner)
@@ -307,7 +321,7 @@ def commit_answer(
         query.status = QueryStatus.ANSWERED
         query.chosen_action = chosen
         query.chosen_side = ScreenSide(side)
-        query.response_time_ms = response_time_ms
+        query.response_time_ms = bounded_response_time_ms(client_response_time_ms, query.shown_at, now)
         query.answered_at = now
         query.belief_after = belief_after[chosen]
         query.idempotency_key = answer_id
@@ -373,8 +387,13 @@ def counts(db: Database, episode_id: int) -> tuple[int, int]:
         return int(asked or 0), int(answered or 0)
 
 
-def record_event(db: Database, access: EpisodeAccess, event: EventMessage, now: datetime) -> bool:
-    """Store a client event once per event_id; False if it was stored already."""
+def record_event(
+    db: Database, access: EpisodeAccess, event: EventMessage, now: datetime, limits: RateLimits, quota: int
+) -> bool:
+    """Store a client event once per event_id; False if it was stored already.
+
+    The participant's event budgets apply as on the HTTP route (429 :class:`RateLimitedError`, nothing stored).
+    """
     with db.session(write=True) as session:
         known = session.scalars(
             select(ClientEvent.id).where(
@@ -383,6 +402,8 @@ def record_event(db: Database, access: EpisodeAccess, event: EventMessage, now: 
         ).first()
         if known is not None:
             return False
+        check_event_quota(session, access.participant_id, 1, quota)
+        limits.spend_events(access.participant_id, 1)
         session.add(
             ClientEvent(
                 participant_id=access.participant_id,

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path
 
-from backend.server.deps import NowDep, ParticipantDep, SessionDep, StateDep
+from backend.server.deps import ClientDep, NowDep, ParticipantDep, SessionDep, StateDep
 from backend.server.errors import ERROR_RESPONSES
 from backend.server.schemas import (
     ClientEventsCreate,
@@ -39,9 +39,34 @@ def get_public_study(slug: SlugPath, session: SessionDep, state: StateDep) -> St
 
 
 @router.post("/studies/{slug}/entries", response_model=EntryPublic)
-def enter_study(slug: SlugPath, body: EntryCreate, session: SessionDep, state: StateDep, now: NowDep) -> EntryPublic:
-    """Enter (or come back to) a study; returns a fresh token and the whole plan."""
-    ctx, token, resumed = entry.enter_study(session, state.protocols, slug, body, now)
+def enter_study(
+    slug: SlugPath, body: EntryCreate, session: SessionDep, state: StateDep, now: NowDep, client: ClientDep
+) -> EntryPublic:
+    """Enter (or come back to) a study; returns a fresh token and the whole plan.
+
+    Coming back while the study is open in another browser needs that browser's token (``resume_token``).
+    """
+    limits = state.limits
+    if body.link_code is not None:
+        limits.check_authentication(client)
+
+    def admit_new(identity: entry.Identity) -> None:
+        if identity.link is None or not identity.link.is_synthetic:  # the researcher's bots share one address
+            limits.spend_entry(client)
+
+    try:
+        ctx, token, resumed = entry.enter_study(
+            session,
+            state.protocols,
+            slug,
+            body,
+            now,
+            takeover_s=state.settings.session_takeover_after_s,
+            admit_new=admit_new,
+        )
+    except entry.UnknownLinkError:
+        limits.record_failed_authentication(client)
+        raise
     return EntryPublic(token=token, resumed=resumed, state=views.participant_state(session, ctx))
 
 
@@ -84,7 +109,7 @@ def get_episode(episode_id: EpisodePath, ctx: ParticipantDep, session: SessionDe
 
 @router.post("/participant/events", response_model=ClientEventsPublic)
 def record_client_events(
-    body: ClientEventsCreate, ctx: ParticipantDep, session: SessionDep, now: NowDep
+    body: ClientEventsCreate, ctx: ParticipantDep, session: SessionDep, state: StateDep, now: NowDep
 ) -> ClientEventsPublic:
-    """Store focus, visibility and reconnect events (each event_id once)."""
-    return events.record_events(session, ctx, body, now)
+    """Store focus, visibility and reconnect events (each event_id once), within the participant's budgets."""
+    return events.record_events(session, ctx, body, now, state.limits, state.settings.max_events_per_participant)

@@ -187,7 +187,8 @@ def create_links(
     for _ in range(count):
         code = new_link_code()
         session.add(EntryLink(study_id=study.id, code_sha256=digest(code), note=note, is_synthetic=synthetic))
-        links.append(LinkPublic(code=code, url=f"{base_url}/s/{study.slug}?code={code}"))
+        # in the fragment: browsers never send it, so no server or proxy log, nor a Referer, holds the code
+        links.append(LinkPublic(code=code, url=f"{base_url}/s/{study.slug}#code={code}"))
     session.commit()
     return LinksPublic(links=links)
 

@@ -1,10 +1,21 @@
-"""Entering a study: identify the person, resume them or create them with a counterbalanced order."""
+"""Entering a study: identify the person, resume them or create them with a counterbalanced order.
+
+A re-entry with the same link code or Prolific id is a new sign-in to an existing session, so it follows
+OWASP's session-management rules: the session gets a new token (the old one stops working: no fixation),
+and only a browser that proves it holds the current token (``resume_token``) may take the session over
+at once. Without that proof, the re-entry is refused while the participant is live (seen within
+``session_takeover_after_s``, or driving an episode); after that it resumes (a person back on another
+device), so whoever learns a code cannot push the participant out of a study they are taking. Simulated
+participants (synthetic links) resume without proof: a bot run restarted from its saved codes has nobody
+to protect.
+"""
 
 from __future__ import annotations
 
 import secrets
+from collections.abc import Callable
 from dataclasses import dataclass
-from datetime import datetime
+from datetime import datetime, timedelta
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -36,6 +47,10 @@ class Identity:
     link: EntryLink | None = None
 
 
+class UnknownLinkError(NotFoundError):
+    """A link code that admits nobody: a failed authentication (it counts against the client's budget)."""
+
+
 def _identify(session: Session, study: Study, protocol: Protocol, request: EntryCreate) -> Identity:
     entry = protocol.entry
     if request.prolific_pid is not None and request.link_code is not None:
@@ -45,7 +60,13 @@ def _identify(session: Session, study: Study, protocol: Protocol, request: Entry
     if request.prolific_pid is not None:
         if not entry.prolific:
             raise InvalidInputError("this study is not entered through Prolific links", code="entry_not_allowed")
-        if entry.prolific_study_id is not None and request.study_id != entry.prolific_study_id:
+        if entry.prolific_study_id is None:
+            raise InvalidInputError(
+                "this study's protocol names no Prolific study (entry.prolific_study_id), so Prolific links "
+                "cannot be checked and are refused",
+                code="prolific_study_not_set",
+            )
+        if request.study_id != entry.prolific_study_id:
             raise InvalidInputError("STUDY_ID does not match this study", code="wrong_prolific_study")
         return Identity(EntryKind.PROLIFIC, request.prolific_pid)
     if request.link_code is not None:
@@ -55,7 +76,7 @@ def _identify(session: Session, study: Study, protocol: Protocol, request: Entry
         if not entry.links and (link is None or not link.is_synthetic):  # synthetic links are the researcher's
             raise InvalidInputError("this study is not entered through invitation links", code="entry_not_allowed")
         if link is None:
-            raise NotFoundError("this invitation link is not valid for this study", code="unknown_link")
+            raise UnknownLinkError("this invitation link is not valid for this study", code="unknown_link")
         return Identity(EntryKind.LINK, f"link-{link.id}", link)
     if not entry.anonymous:
         raise InvalidInputError(
@@ -64,13 +85,40 @@ def _identify(session: Session, study: Study, protocol: Protocol, request: Entry
     return Identity(EntryKind.ANONYMOUS, f"anon-{secrets.token_hex(12)}")
 
 
-def _resume(participant: Participant, request: EntryCreate, token: str, now: datetime) -> None:
+def holds_session(participant: Participant, resume_token: str | None) -> bool:
+    """Whether ``resume_token`` is the participant's current token (constant-time comparison of digests)."""
+    if resume_token is None:
+        return False
+    return secrets.compare_digest(digest(resume_token), participant.token_sha256)
+
+
+def is_live(session: Session, participant: Participant, now: datetime, window_s: float) -> bool:
+    """Whether the participant's browser was active within ``window_s`` or one of their drives holds a lease."""
+    if now - participant.last_seen_at < timedelta(seconds=window_s):
+        return True
+    leased = session.scalars(
+        select(Episode.id).where(Episode.participant_id == participant.id, Episode.lease_expires_at > now).limit(1)
+    ).first()
+    return leased is not None
+
+
+def _resume(
+    session: Session, participant: Participant, request: EntryCreate, token: str, now: datetime, takeover_s: float
+) -> None:
     if participant.status == ParticipantStatus.COMPLETED:
         raise ConflictError(
             "this id has already completed the study; it cannot be taken again", code="already_completed"
         )
     if participant.status == ParticipantStatus.DECLINED:
         raise ConflictError("consent was declined with this id; the study cannot be taken", code="consent_declined")
+    proven = participant.is_synthetic or holds_session(participant, request.resume_token)  # bots: nobody to protect
+    if not proven and is_live(session, participant, now, takeover_s):
+        minutes = max(1, round(takeover_s / 60))
+        raise ConflictError(
+            "this study is open in another window or browser: please continue there. If you closed it, you can "
+            f"continue here about {minutes} minute(s) after your last action there.",
+            code="session_active",
+        )
     participant.token_sha256 = digest(token)  # the new token replaces the old one: one browser at a time
     participant.status = ParticipantStatus.ACTIVE
     participant.entry_count += 1
@@ -175,13 +223,25 @@ def _create(
     return participant
 
 
+AdmitNew = Callable[[Identity], None]
+"""Called before a new participant is created (the per-address entry budget); raises to refuse."""
+
+
 def enter_study(
-    session: Session, cache: ProtocolCache, slug: str, request: EntryCreate, now: datetime
+    session: Session,
+    cache: ProtocolCache,
+    slug: str,
+    request: EntryCreate,
+    now: datetime,
+    *,
+    takeover_s: float,
+    admit_new: AdmitNew | None = None,
 ) -> tuple[ParticipantContext, str, bool]:
     """Resume or create the participant; return their context, their new token and whether they resumed.
 
     The study row is locked first (PostgreSQL; on SQLite the write transaction already is), so concurrent
-    entries see each other: one record per external id, and balanced orders.
+    entries see each other: one record per external id, and balanced orders. ``takeover_s`` is how long a
+    participant counts as live for a re-entry without their token (see the module docstring).
     """
     study = get_study(session, slug, lock=True)
     protocol = cache.protocol_of(study)
@@ -197,11 +257,13 @@ def enter_study(
     ).one_or_none()
     token = new_token()
     if participant is not None:
-        _resume(participant, request, token, now)
+        _resume(session, participant, request, token, now, takeover_s)
         resumed = True
     else:
         if not study.is_open:
             raise ConflictError("this study is closed to new participants", code="study_closed")
+        if admit_new is not None:
+            admit_new(identity)
         participant = _create(session, study, protocol, identity, request, token, now)
         resumed = False
     session.commit()

@@ -18,6 +18,7 @@ from backend.server.episodes import store
 from backend.server.episodes.runner import Connection, EpisodeRunner
 from backend.server.episodes.workers import WorkerError
 from backend.server.errors import AuthenticationError, NotFoundError, ServerError
+from backend.server.ratelimit import client_address
 from backend.server.state import ServerState
 from backend.server.ws.messages import AuthMessage
 
@@ -50,7 +51,13 @@ async def episode_stream(websocket: WebSocket, episode_id: str) -> None:
             return
         if not isinstance(first, AuthMessage):
             raise AuthenticationError("the first message must be {'type': 'auth', 'token': ...}", code="missing_token")
-        access = await asyncio.to_thread(store.authenticate, state.db, state.protocols, first.token, episode_id)
+        client = client_address(websocket.client)
+        state.limits.check_authentication(client)
+        try:
+            access = await asyncio.to_thread(store.authenticate, state.db, state.protocols, first.token, episode_id)
+        except AuthenticationError:
+            state.limits.record_failed_authentication(client)
+            raise
         await EpisodeRunner(conn, state, service, access).run()
     except WebSocketDisconnect:
         return
