@@ -28,6 +28,7 @@ counterbalancing:
 
 entry:
   prolific: true
+  prolific_study_id: interject-demo   # the STUDY_ID its Prolific links must carry (a real study: its Prolific id)
   links: true
   anonymous: true
 

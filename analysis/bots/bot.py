@@ -75,6 +75,8 @@ class Bot:
         self.result = BotResult(index, link_code, draw_persona(persona_rng, GENDERS))
         self.blocks: dict[str, list[str]] = {}
         """block label -> its episode ids in driving order (what the block's Likert answers rate)."""
+        self._token: str | None = None
+        """The token of the bot's latest entry: its proof when it re-enters."""
 
     @property
     def persona(self) -> Persona:
@@ -96,7 +98,8 @@ class Bot:
                 await asyncio.sleep(min(5.0, 0.5 * self.result.interruptions))
 
     async def _take_part(self) -> None:
-        token, state = await self.client.enter(self.settings.slug, self.result.link_code)
+        token, state = await self.client.enter(self.settings.slug, self.result.link_code, self._token)
+        self._token = token
         self.result.participant_id = state["participant_id"]
         for _ in range(1000):
             self.result.status = state["status"]

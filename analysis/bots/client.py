@@ -77,9 +77,16 @@ class StudyClient:
         links = await self._call("POST", f"/api/v1/admin/studies/{slug}/links", admin_token, body)
         return [link["code"] for link in links["links"]]
 
-    async def enter(self, slug: str, link_code: str) -> tuple[str, JSON]:
-        """Enter (or re-enter: the same code resumes the same participant): the new token and the state."""
-        entry = await self._call("POST", f"/api/v1/studies/{slug}/entries", body={"link_code": link_code})
+    async def enter(self, slug: str, link_code: str, resume_token: str | None = None) -> tuple[str, JSON]:
+        """Enter (or re-enter: the same code resumes the same participant): the new token and the state.
+
+        A re-entry sends the token the bot holds (``resume_token``): the proof a server asks for before it
+        hands over a session that is still live.
+        """
+        body: JSON = {"link_code": link_code}
+        if resume_token is not None:
+            body["resume_token"] = resume_token
+        entry = await self._call("POST", f"/api/v1/studies/{slug}/entries", body=body)
         return entry["token"], entry["state"]
 
     async def state(self, token: str) -> JSON:

@@ -16,8 +16,14 @@ function setup(handler: Handler, mountDrive?: DriveMount) {
   let flow: ParticipantFlow;
   const api = createApi({ baseUrl: BASE, token: () => flow.token, fetch: server.fetch });
   const redirects: string[] = [];
-  flow = new ParticipantFlow(root, "demo", { api, mountDrive, redirect: (url) => redirects.push(url) });
-  return { flow, root, sent: server.sent, redirects };
+  const forgotten: number[] = [];
+  flow = new ParticipantFlow(root, "demo", {
+    api,
+    mountDrive,
+    redirect: (url) => redirects.push(url),
+    forgetCode: () => forgotten.push(1),
+  });
+  return { flow, root, sent: server.sent, redirects, forgotten };
 }
 
 const heading = (root: HTMLElement) => root.querySelector("h1")?.textContent;
@@ -68,6 +74,33 @@ describe("entering and resuming", () => {
     expect(second.sent[1]?.body).toEqual({ link_code: "abcdefgh" });
     expect(loadEntry("demo")?.token).toBe("tok-3");
     expect(heading(second.root)).toBe("What you will do");
+  });
+
+  it("proves a held session with resume_token, and takes a link's code out of the URL once entered", async () => {
+    saveEntry("demo", { token: "held", entryKey: "prolific:pid1:st:old-session" });
+    const prolific = setup(() => json(200, { token: "tok-4", resumed: true, state: stateAt(1) }));
+    await prolific.flow.begin("?PROLIFIC_PID=pid1&STUDY_ID=st&SESSION_ID=new-session");
+    expect(prolific.sent[0]?.body).toEqual({
+      prolific_pid: "pid1",
+      study_id: "st",
+      session_id: "new-session",
+      resume_token: "held",
+    });
+    expect(prolific.forgotten).toEqual([]);
+
+    sessionStorage.clear();
+    const link = setup(() => json(200, { token: "tok-5", resumed: false, state: stateAt(0) }));
+    await link.flow.begin("", "#code=abcdefgh");
+    expect(link.sent[0]?.body).toEqual({ link_code: "abcdefgh" });
+    expect(link.forgotten).toEqual([1]);
+    expect(loadEntry("demo")).toEqual({ token: "tok-5", entryKey: "code:abcdefgh" });
+  });
+
+  it("shows why a re-entry is refused while the session is open elsewhere", async () => {
+    const detail = "this study is open in another window or browser: please continue there.";
+    const { flow, root } = setup(() => json(409, { error: "session_active", detail }));
+    await flow.begin("?PROLIFIC_PID=pid1&STUDY_ID=st&SESSION_ID=se");
+    expect(root.querySelector("[role=alert]")?.textContent).toContain("open in another window");
   });
 
   it("offers Start on an anonymous study's bare link", async () => {

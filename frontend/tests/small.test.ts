@@ -2,7 +2,7 @@
 import { describe, expect, it } from "vitest";
 import { EXPORT_TABLES, countsText, describePage, entryText, isLive } from "../src/admin/format";
 import type { ClientEvent } from "../src/api/types";
-import { entryFromUrl } from "../src/participant/entry";
+import { entryFromUrl, withoutCode } from "../src/participant/entry";
 import { EventLog, eventId } from "../src/participant/events";
 import { type CountdownClock, countdown } from "../src/ui/countdown";
 import { progressText } from "../src/ui/progress";
@@ -23,6 +23,17 @@ describe("entryFromUrl", () => {
     expect(entryFromUrl("?code=Zx_9-abcdEF")).toEqual({ request: { link_code: "Zx_9-abcdEF" }, key: "code:Zx_9-abcdEF" });
     expect(entryFromUrl("")).toBeNull();
     expect(entryFromUrl("?utm_source=mail")).toBeNull();
+  });
+
+  it("reads the code from the fragment, where the server's links carry it (never sent, never logged)", () => {
+    expect(entryFromUrl("", "#code=Zx_9-abcdEF")).toEqual({ request: { link_code: "Zx_9-abcdEF" }, key: "code:Zx_9-abcdEF" });
+    expect(entryFromUrl("", "#other=1")).toBeNull();
+  });
+
+  it("takes a link code out of a URL and leaves the rest", () => {
+    expect(withoutCode("https://s.example/s/demo#code=Zx_9-abcdEF")).toBe("https://s.example/s/demo");
+    expect(withoutCode("https://s.example/s/demo?code=abcdefgh&lang=de")).toBe("https://s.example/s/demo?lang=de");
+    expect(withoutCode("https://s.example/s/demo?PROLIFIC_PID=p")).toBe("https://s.example/s/demo?PROLIFIC_PID=p");
   });
 });
 

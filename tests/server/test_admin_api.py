@@ -187,7 +187,8 @@ def test_closing_a_study_stops_new_entries_but_not_those_inside(client: TestClie
     assert closed.status_code == 200 and closed.json()["is_open"] is False
     refused = client.post("/api/v1/studies/small/entries", json={"prolific_pid": "new", "study_id": "STUDY1"})
     assert refused.status_code == 409 and refused.json()["error"] == "study_closed"
-    back = client.post("/api/v1/studies/small/entries", json={"prolific_pid": "in", "study_id": "STUDY1"})
+    entry = {"prolific_pid": "in", "study_id": "STUDY1", "resume_token": inside["token"]}
+    back = client.post("/api/v1/studies/small/entries", json=entry)
     assert back.status_code == 200 and back.json()["state"]["participant_id"] == inside["state"]["participant_id"]
 
 
@@ -213,7 +214,8 @@ def test_only_synthetic_links_mark_participants_synthetic_and_the_mark_is_export
     assert refused.status_code == 422 and refused.json()["error"] == "entry_not_allowed"  # links are off here
     first = client.post("/api/v1/studies/small/entries", json={"link_code": bot["code"]})
     assert first.status_code == 200 and first.json()["resumed"] is False
-    again = client.post("/api/v1/studies/small/entries", json={"link_code": bot["code"]}).json()
+    resume = {"link_code": bot["code"], "resume_token": first.json()["token"]}
+    again = client.post("/api/v1/studies/small/entries", json=resume).json()
     assert again["resumed"] is True and again["state"]["participant_id"] == first.json()["state"]["participant_id"]
     client.post("/api/v1/studies/small/entries", json={"prolific_pid": "human", "study_id": "STUDY1"})
     rows = client.get(f"{ADMIN}/studies/small/participants", headers=admin_headers()).json()

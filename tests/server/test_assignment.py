@@ -56,7 +56,8 @@ def _database(url: str, loaded: LoadedProtocol) -> Database:
 
 def _enter(database: Database, cache: ProtocolCache, pid: str) -> int:
     with database.session(write=True) as session:
-        ctx, _, _ = enter_study(session, cache, "small", EntryCreate(prolific_pid=pid, study_id="STUDY1"), utcnow())
+        entry = EntryCreate(prolific_pid=pid, study_id="STUDY1")
+        ctx, _, _ = enter_study(session, cache, "small", entry, utcnow(), takeover_s=120)
         return ctx.participant.order_index
 
 

@@ -77,7 +77,7 @@ def test_returning_participant_resumes_with_a_new_token(client: TestClient):
     first = enter(client, prolific_pid="p3", study_id="STUDY1", session_id="s1")
     old = bearer(first["token"])
     client.post("/api/v1/participant/consent", json={"agree": True}, headers=old).raise_for_status()
-    again = enter(client, prolific_pid="p3", study_id="STUDY1", session_id="s2")
+    again = enter(client, prolific_pid="p3", study_id="STUDY1", session_id="s2", resume_token=first["token"])
     assert again["resumed"] is True
     assert again["state"]["participant_id"] == first["state"]["participant_id"]
     assert again["state"]["current_page_id"] == "instructions-1"
@@ -119,9 +119,9 @@ def test_one_time_links_admit_one_participant_each(client: TestClient):
     )
     assert created.status_code == 201
     codes = [link["code"] for link in created.json()["links"]]
-    assert all(link["url"].endswith(f"/s/small?code={link['code']}") for link in created.json()["links"])
+    assert all(link["url"].endswith(f"/s/small#code={link['code']}") for link in created.json()["links"])
     first = enter(client, link_code=codes[0])
-    again = enter(client, link_code=codes[0])
+    again = enter(client, link_code=codes[0], resume_token=first["token"])
     other = enter(client, link_code=codes[1])
     assert again["resumed"] and again["state"]["participant_id"] == first["state"]["participant_id"]
     assert other["state"]["participant_id"] != first["state"]["participant_id"]

@@ -111,7 +111,10 @@ export interface components {
              * @constant
              */
             protocol_version: 2;
-            /** Token */
+            /**
+             * Token
+             * @description URL-safe base64, as issued.
+             */
             token: string;
             /**
              * @description discriminator enum property added by openapi-typescript

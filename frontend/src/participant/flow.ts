@@ -11,7 +11,7 @@ import { surveyForm } from "../pages/survey";
 import { loadEntry, saveEntry } from "../storage";
 import { h } from "../ui/dom";
 import { progressBar } from "../ui/progress";
-import { ANONYMOUS, type UrlEntry, entryFromUrl } from "./entry";
+import { ANONYMOUS, type UrlEntry, entryFromUrl, withoutCode } from "./entry";
 import { EventLog } from "./events";
 
 const EVENT_FLUSH_MS = 10_000;
@@ -21,6 +21,13 @@ export interface FlowOptions {
   api?: Api;
   mountDrive?: DriveMount;
   redirect?: (url: string) => void;
+  /** Called once entered: takes a link code out of the address bar and the history. */
+  forgetCode?: () => void;
+}
+
+function replaceUrlWithoutCode(): void {
+  const clean = withoutCode(window.location.href);
+  if (clean !== window.location.href) window.history.replaceState(window.history.state, "", clean);
 }
 
 export class ParticipantFlow {
@@ -32,6 +39,7 @@ export class ParticipantFlow {
   private readonly api: Api;
   private readonly mountDrive: DriveMount;
   private readonly redirect: (url: string) => void;
+  private readonly forgetCode: () => void;
   readonly events: EventLog;
   private alert: HTMLElement = h("div");
 
@@ -44,15 +52,16 @@ export class ParticipantFlow {
     this.mountDrive = options.mountDrive ?? ((context) => liveDriveView(context));
     this.redirect =
       options.redirect ?? ((url) => window.setTimeout(() => window.location.assign(url), REDIRECT_DELAY_MS));
+    this.forgetCode = options.forgetCode ?? replaceUrlWithoutCode;
     this.events = new EventLog((events) =>
       this.token ? call(this.api.POST("/api/v1/participant/events", { body: { events } })) : Promise.reject(),
     );
   }
 
   /** Resume with the stored token, enter from the URL, or show how to enter. */
-  async begin(search: string): Promise<void> {
+  async begin(search: string, hash = ""): Promise<void> {
     this.showMessage("Loading…", "Loading the study.");
-    const fromUrl = entryFromUrl(search);
+    const fromUrl = entryFromUrl(search, hash);
     const stored = loadEntry(this.slug);
     try {
       if (stored && (fromUrl === null || fromUrl.key === stored.entryKey)) {
@@ -73,7 +82,7 @@ export class ParticipantFlow {
       const study = await call(this.api.GET("/api/v1/studies/{slug}", { params: { path: { slug: this.slug } } }));
       this.showLanding(study, stored !== null);
     } catch (error) {
-      this.showFailure(error, () => void this.begin(search));
+      this.showFailure(error, () => void this.begin(search, hash));
     }
   }
 
@@ -83,13 +92,20 @@ export class ParticipantFlow {
     saveEntry(this.slug, null);
   }
 
+  /**
+   * Enter with ``entry``. A token this tab still holds goes along as ``resume_token``: the proof that lets the
+   * server hand this browser its session back at once (without it, a session open elsewhere is refused).
+   */
   private async enter(entry: UrlEntry): Promise<void> {
+    const held = this.token ?? loadEntry(this.slug)?.token;
+    const request = held ? { ...entry.request, resume_token: held } : entry.request;
     const body = await call(
-      this.api.POST("/api/v1/studies/{slug}/entries", { params: { path: { slug: this.slug } }, body: entry.request }),
+      this.api.POST("/api/v1/studies/{slug}/entries", { params: { path: { slug: this.slug } }, body: request }),
     );
     this.token = body.token;
     this.entryKey = entry.key;
     saveEntry(this.slug, { token: body.token, entryKey: entry.key });
+    if (entry.request.link_code) this.forgetCode();
     this.show(body.state);
   }
 
@@ -376,6 +392,6 @@ export class ParticipantFlow {
 export function startParticipant(root: HTMLElement, slug: string): ParticipantFlow {
   const flow = new ParticipantFlow(root, slug);
   flow.watchWindow();
-  void flow.begin(window.location.search);
+  void flow.begin(window.location.search, window.location.hash);
   return flow;
 }

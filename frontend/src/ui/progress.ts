@@ -18,6 +18,8 @@ export function progressText({ index, total }: Progress): { fraction: number; la
 export function progressBar(progress: Progress): HTMLElement {
   const { fraction, label } = progressText(progress);
   const percent = Math.round(fraction * 100);
+  const fill = h("div", { class: "progress-fill" });
+  fill.style.width = `${percent}%`; // through the CSSOM: the server's Content-Security-Policy refuses style attributes
   return h(
     "div",
     { class: "progress" },
@@ -32,7 +34,7 @@ export function progressBar(progress: Progress): HTMLElement {
         "aria-valuenow": percent,
         "aria-valuetext": `${label} (${percent}% done)`,
       },
-      h("div", { class: "progress-fill", style: `width: ${percent}%` }),
+      fill,
     ),
     h("span", { class: "progress-label" }, label),
   );
