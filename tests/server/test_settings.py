@@ -58,6 +58,6 @@ def test_generated_admin_token_is_kept_across_restarts(tmp_path: Path):
 
 
 def test_configured_admin_token_wins(tmp_path: Path):
-    token = "t" * 40
+    token = "Zq8f3Kp0vW2xY7bN4mR9tL1sH6dJ5gC0aE3uI8oP"
     assert Settings(var_dir=tmp_path, admin_token=token).ensure_admin_token() == (token, False)
     assert not (tmp_path / "admin_token").exists()

@@ -147,6 +147,8 @@ def test_bad_answers_mid_drive_get_error_messages_and_change_nothing(server: Liv
                 side = lower_action(query)
                 answer = {"type": "answer", "query_id": query["query_id"], "side": side}
                 answer |= {"shown_at_ms": 1000.0, "answered_at_ms": 1400.0}
+                if first_bad_round:
+                    time.sleep(0.5)  # the browser's 400 ms must fit in the server's own interval to be kept
                 ws.send(json.dumps(answer))
                 answered[(episode, query["query_id"], side)] += 1
                 if first_bad_round:
