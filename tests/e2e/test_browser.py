@@ -12,6 +12,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import httpx
 import pytest
 from playwright.sync_api import Browser, Page, expect
 from sqlalchemy import select
@@ -21,7 +22,7 @@ from tests.e2e.conftest import ADMIN_TOKEN, VIEWPORT, LiveServer
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
-PROLIFIC = "PROLIFIC_PID=e2e-participant-1&STUDY_ID=e2e-study&SESSION_ID=e2e-session-1"
+PROLIFIC = "PROLIFIC_PID=e2e-participant-1&STUDY_ID=interject-demo&SESSION_ID=e2e-session-1"
 LIKERT_ITEMS = ["important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well"]
 
 
@@ -219,7 +220,7 @@ def test_dashboard_shows_studies_progress_and_exports(live_server: LiveServer, b
     # A participant who declines, so the dashboard has a drop-out-side row of its own to show.
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
-    page.goto(f"{live_server.url}/s/demo?PROLIFIC_PID=e2e-decliner&STUDY_ID=e2e-study&SESSION_ID=e2e-session-2")
+    page.goto(f"{live_server.url}/s/demo?PROLIFIC_PID=e2e-decliner&STUDY_ID=interject-demo&SESSION_ID=e2e-session-2")
     page.get_by_role("button", name="I do not agree").click()
     _heading(page, "Thank you")
     context.close()
@@ -278,11 +279,33 @@ def test_dashboard_shows_studies_progress_and_exports(live_server: LiveServer, b
     page.get_by_label("How many links").fill("2")
     page.get_by_role("button", name="Create one-time links").click()
     expect(page.locator(".new-links li")).to_have_count(2)
-    expect(page.locator(".new-links li").first).to_contain_text(f"{live_server.url}/s/demo?code=")
+    expect(page.locator(".new-links li").first).to_contain_text(f"{live_server.url}/s/demo#code=")
     page.screenshot(path=screenshots / "dashboard-03-links-and-dictionary.png", full_page=True)
 
     page.reload()  # the token is kept in this tab
     _heading(page, "Researcher dashboard")
     expect(page.get_by_role("button", name="Sign out")).to_be_visible()
     assert errors == []
+    context.close()
+
+
+def test_a_link_code_leaves_the_address_bar_and_the_policy_blocks_nothing(live_server: LiveServer, browser: Browser):
+    """The app runs under the server's Content-Security-Policy without a violation, and a one-time link's code
+    is gone from the address bar (and the history entry) once the participant is in."""
+    created = httpx.post(
+        f"{live_server.url}/api/v1/admin/studies/demo/links",
+        json={"count": 1},
+        headers={"Authorization": f"Bearer {ADMIN_TOKEN}"},
+    )
+    link = created.json()["links"][0]
+    context = browser.new_context(viewport=VIEWPORT)
+    page = context.new_page()
+    console: list[str] = []
+    page.on("console", lambda message: console.append(message.text))
+    page.goto(link["url"])
+    _heading(page, "Consent")
+    assert link["code"] not in page.url and page.url.endswith("/s/demo")
+    page.reload()  # the token kept in the tab resumes the participant without the code
+    _heading(page, "Consent")
+    assert not [text for text in console if "Content Security Policy" in text], console
     context.close()
