@@ -16,6 +16,9 @@ x-interject-environment: &interject-environment
   INTERJECT_EPISODE_WORKERS: ${INTERJECT_EPISODE_WORKERS:-0}
   # A dead instance's participants resume elsewhere once its lease ends: renewed every 2 s, gone within 6 s.
   INTERJECT_EPISODE_LEASE_S: ${INTERJECT_EPISODE_LEASE_S:-6}
+  # Only the proxy reaches the instances (their ports are published on the host's loopback only), so its
+  # X-Forwarded-For names the participant: the per-address limits count people, not the proxy.
+  INTERJECT_FORWARDED_ALLOW_IPS: ${INTERJECT_FORWARDED_ALLOW_IPS:-*}
 
 services:
   db:
