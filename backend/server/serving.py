@@ -2,10 +2,11 @@
 
 uvicorn times out idle keep-alive connections but not a request whose line and headers arrive slowly (or
 never end): a few hundred such connections ("slowloris") would hold the server's sockets indefinitely.
-:func:`header_timeout_protocol` gives uvicorn's h11 protocol a deadline from the first byte of each request
-to the end of its headers; past it the client gets 408 and the connection is closed (what nginx's
-``client_header_timeout`` and Apache's ``mod_reqtimeout`` do). Bodies have their own deadline in
-:class:`backend.server.middleware.BodySizeLimit`.
+:func:`header_timeout_protocol` gives uvicorn's h11 protocol a deadline from the connection's start (and
+from the first byte of each later request on it) to the end of the request's headers; past it the client
+gets 408 and the connection is closed (what nginx's ``client_header_timeout`` and Apache's
+``mod_reqtimeout`` do). Bodies have their own deadline in :class:`backend.server.middleware.BodySizeLimit`.
+A request h11 cannot parse gets the server's JSON error shape (400 ``malformed_http``), not plain text.
 
 Invitation links carry a one-time code and Prolific links the participant's ids in their query string, and
 uvicorn's access log writes each request's path with its query: :class:`RedactQuery` replaces those values
@@ -95,6 +96,19 @@ class _HeaderDeadlineProtocol(H11Protocol):
         if self._head_timer is not None:
             self._head_timer.cancel()
             self._head_timer = None
+
+    def send_400_response(self, msg: str) -> None:
+        """uvicorn's answer to a request h11 cannot parse, in the server's one error shape (JSON)."""
+        body = json.dumps({"error": "malformed_http", "detail": msg}).encode()
+        headers = [
+            (b"content-type", b"application/json"),
+            (b"content-length", str(len(body)).encode()),
+            (b"connection", b"close"),
+        ]
+        self.transport.write(self.conn.send(h11.Response(status_code=400, headers=headers, reason=b"Bad Request")))
+        self.transport.write(self.conn.send(h11.Data(data=body)))
+        self.transport.write(self.conn.send(h11.EndOfMessage()))
+        self.transport.close()
 
     def _head_timed_out(self) -> None:
         self._head_timer = None
