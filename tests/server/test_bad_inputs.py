@@ -69,9 +69,9 @@ LIMITS = {
     "INTERJECT_RATE_LIMIT_FAILED_AUTH": "5/minute",
     "INTERJECT_RATE_LIMIT_EVENTS": "60/minute",
     "INTERJECT_SESSION_TAKEOVER_AFTER_S": "600",
-    "INTERJECT_REQUEST_HEADER_TIMEOUT_S": "1",
-    "INTERJECT_REQUEST_BODY_TIMEOUT_S": "1",
-    "INTERJECT_WS_AUTH_TIMEOUT_S": "1",
+    "INTERJECT_REQUEST_HEADER_TIMEOUT_S": "0.5",
+    "INTERJECT_REQUEST_BODY_TIMEOUT_S": "0.5",
+    "INTERJECT_WS_AUTH_TIMEOUT_S": "0.5",
     "INTERJECT_EPISODE_WORKERS": "1",
     "PYTHONUNBUFFERED": "1",
 }
@@ -1273,8 +1273,8 @@ def changes(before: dict[str, list[tuple]], after: dict[str, list[tuple]]) -> di
     }
 
 
-@pytest.mark.parametrize("bad", CASES, ids=[c.name for c in CASES])
-def test_bad_input_is_refused_and_changes_nothing(server: LiveServer, bad: Case):
+def check_case(server: LiveServer, bad: Case) -> None:
+    """Prepare, read the stored data, attack, read it again: the outcome, and the data unchanged (or checked)."""
     harness = Harness(server)
     try:
         prepared = bad.prepare(harness)
@@ -1290,6 +1290,14 @@ def test_bad_input_is_refused_and_changes_nothing(server: LiveServer, bad: Case)
             bad.check(harness, prepared, before, after)
     finally:
         harness.close()
+
+
+def test_bad_inputs_are_refused_and_change_nothing(server: LiveServer, subtests: pytest.Subtests):
+    """Every case of the catalogue, one subtest each, against this database's server (one test per database, so
+    that parallel workers each start one server)."""
+    for bad in CASES:
+        with subtests.test(bad.name):
+            check_case(server, bad)
 
 
 def test_the_catalogue_covers_every_problem_and_forty_more_cases():
