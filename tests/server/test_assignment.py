@@ -57,7 +57,8 @@ def _database(url: str, loaded: LoadedProtocol) -> Database:
 def _enter(database: Database, cache: ProtocolCache, pid: str) -> int:
     with database.session(write=True) as session:
         entry = EntryCreate(prolific_pid=pid, study_id="STUDY1")
-        ctx, _, _ = enter_study(session, cache, "small", entry, utcnow(), takeover_s=120)
+        # takeover_s=0: a returning person's earlier browser counts as gone (what the live window decides)
+        ctx, _, _ = enter_study(session, cache, "small", entry, utcnow(), takeover_s=0)
         return ctx.participant.order_index
 
 

@@ -34,7 +34,7 @@ def browser_entry() -> Response:
         return FileResponse(FRONTEND_INDEX, headers={"Cache-Control": "no-cache"})
     return HTMLResponse(
         "<!doctype html><title>Interject</title><p>The browser interface is not built on this server. "
-        'The API is documented at <a href="/docs">/docs</a>.</p>',
+        'The API is described at <a href="/openapi.json">/openapi.json</a>.</p>',
         status_code=503,
     )
 

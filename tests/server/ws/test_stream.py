@@ -177,7 +177,9 @@ def test_whole_participants_over_http_and_websocket_are_stored_exactly_once(driv
                 assert query.chosen_action == (
                     query.left_action if query.chosen_side.value == "left" else query.right_action
                 )
-                assert query.response_time_ms == 250.0
+                # the client claims 250 ms; the server keeps it only within its own interval (shown to received)
+                server_ms = (query.answered_at - query.shown_at).total_seconds() * 1000
+                assert query.response_time_ms == pytest.approx(min(250.0, server_ms))
                 assert np.isclose(sum(query.belief_after), 1.0) and query.belief_after != query.belief_before
         _assert_belief_carries_over_within_blocks(session, episodes)
     for episode_id, result in by_episode.items():
