@@ -5,8 +5,8 @@ Each case names its client address: the server counts entries and failed authent
 case (and every participant a case prepares) connects from an address of its own in 127.0.0.0/8. A case
 prepares what it needs (participants, drives), then the stored data is read, the attack is sent, and the data
 is read again. Cases whose point is what gets stored (normalised text, a bounded response time) say what must
-have changed instead. ``problem`` names the issue's numbered problem a case proves (problems 8, the start-time
-checks, are in test_hardening.py).
+have changed instead. ``problem`` names the issue's numbered problem a case proves (problem 8 is checked at
+start, in test_hardening.py).
 """
 
 from __future__ import annotations
