@@ -124,7 +124,7 @@ def _order_study(order: str, extra: str = "") -> LoadedProtocol:
 
 def _enter_anonymous(database: Database, cache: ProtocolCache) -> int:
     with database.session(write=True) as session:
-        ctx, _, _ = enter_study(session, cache, "order", EntryCreate(), utcnow())
+        ctx, _, _ = enter_study(session, cache, "order", EntryCreate(), utcnow(), takeover_s=0)
         return ctx.participant.id
 
 
