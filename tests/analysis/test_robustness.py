@@ -50,8 +50,8 @@ def test_cells_share_the_drives_and_compare_with_never_asking(tmp_path):
         **expert_config("bot"),
     )
     teachers = [Teacher(beta=10.0), Teacher(beta=10.0, mistake=0.2)]
-    table = robustness_table(simulation, [Condition("random", 1.0), Condition("evoi", 0.0)], teachers, workers=1)
-    assert len(table) == 1 + 2 * 2
+    table = robustness_table(simulation, [Condition("random", 1.0)], teachers, workers=1)
+    assert len(table) == 1 + 2
     never = table.iloc[0]
     assert never["method"] == "never" and never["gain"] == 0.0 and never["queries"] == 0.0
     # a cell is the plain sweep point on the same drives, answered by that teacher

@@ -125,6 +125,8 @@ def _rate_block(page: Page, label: str, points: list[int]) -> None:
 
 
 def test_participant_completes_the_demo_protocol(live_server: LiveServer, browser: Browser, screenshots: Path):
+    # About a minute, on purpose: a participant plays the whole demo protocol in real time in a real browser
+    # (every page, every drive streamed at 15 Hz, every question answered), which nothing shorter shows.
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
     errors: list[str] = []

@@ -46,6 +46,8 @@ def assert_episodes_equal(seed: int) -> None:
 
 @pytest.mark.parametrize("seed", DEFAULT_SEEDS)
 def test_fast_road_equals_stock_over_an_episode(seed: int) -> None:
+    # About 15 s of CPU per seed (a minute on a loaded machine): a whole 40 s episode on stock highway-env and
+    # on the fast road, every vehicle compared after every sub-step; a shorter episode misses late lane changes.
     assert_episodes_equal(seed)
 
 

@@ -122,6 +122,7 @@ CROSS_CPU_SCORE_TOLERANCE = 2e-3
 
 @pytest.mark.slow
 def test_a_committed_row_regenerates_up_to_the_cpus_rounding():
+    # Over a minute under load, on purpose: the committed row is 60 episodes, and a smaller run is not that row.
     # The committed sweep: 60 episodes, 24 goal hypotheses, M = 24 pairs, seed 0, library seed 1 (README).
     rows = {(p.method, p.param): p for p in committed_points()}
     expected = rows[("random", 0.111)]
