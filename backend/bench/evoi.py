@@ -1,4 +1,4 @@
-"""EVOI decision latency over all pairs (A = 5) against the per-pair loop of the literal formula."""
+"""EVOI decision latency over all pairs (A = 5) against a per-pair loop (``evoi_reference``)."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def median_seconds(function, repeats: int) -> float:
 
 
 def reference_decision(q: np.ndarray, weights: np.ndarray) -> tuple[int, int]:
-    """The straightforward decision: the literal formula, pair by pair."""
+    """The straightforward decision: explicit posteriors, pair by pair."""
     best, best_pair = -np.inf, (0, 1)
     for i in range(q.shape[1]):
         for j in range(i + 1, q.shape[1]):
@@ -50,4 +50,4 @@ def run() -> BenchResult:
         )
         baseline = median_seconds(lambda q=q, w=weights: reference_decision(q, w), repeats=max(3, 3000 // n))
         cases.append(BenchCase(f"N={n}, A={N_ACTIONS}", ours * 1e3, baseline * 1e3, "ms per decision"))
-    return BenchResult("evoi", "per-pair loop over the literal Eq. 3 (backend.querying.evoi_reference)", cases)
+    return BenchResult("evoi", "per-pair loop with explicit posteriors (backend.querying.evoi_reference)", cases)

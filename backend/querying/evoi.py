@@ -1,4 +1,4 @@
-"""Expected value of information of a pairwise action query (paper Eq. 3).
+"""Expected value of information of a pairwise action query (paper Eq. 3, in the reading of its prose).
 
 For a query (a1, a2) at state s, with posterior weights p over N hypotheses and Q = Q[N, A] at s::
 
@@ -7,11 +7,21 @@ For a query (a1, a2) at state s, with posterior weights p over N hypotheses and 
                  - max_a E_{omega|D} Q(s, a; omega)
 
 where D1 / D2 are the data plus the answer a1 / a2 and P(a_i) = E_{omega|D} H(a_i, a_other, s, omega).
-Each post-answer term is the value of the policy the robot would follow after that answer, the
-argmax of the posterior-expected Q (the paper's evaluation policy), which is also the form of the last
-term in the original implementation. Writing it so makes EVOI the expected gain of acting after the
-answer over acting now: non-negative by convexity of the max, zero for (a, a), and unchanged when a
-per-task constant is added to a task's Q-values.
+
+**Which reading of Eq. 3 this is, and why.** The formula the paper displays (Eq. 3, and the last line of its
+appendix derivation) puts the max inside the expectations over the task,
+``E_{omega|D}[H(a1,a2) E_{omega'|D1} max_a Q + H(a2,a1) E_{omega'|D2} max_a Q - max_a Q(s,a;omega)]``. Read
+literally it is zero for every pair and every belief: ``E_{omega|D} H(a1,a2) = P(a1)``, and by the law of
+total expectation ``P(a1) E_{D1}[V] + P(a2) E_{D2}[V] = E_D[V]`` for any per-task value V, so the first two
+terms average back to the third (``tests/querying/test_evoi.py`` checks this on random libraries). A
+zero EVOI would never ask. Its ``max_a Q(s, a; omega')`` is also the value of knowing the task, not of
+anything the robot can do after one answer. The paper's prose defines EVOI as "the expected improvement in
+the expected Q value of the action taken by the robot" under the policy ``argmax_a E_{omega|D} Q``; that is
+the formula above: each post-answer term is the value of the action the robot takes after that answer, the
+last term the value of the action it takes now (also the form of the last term in the original
+implementation). Written so, EVOI is the expected gain of acting after the answer over acting now:
+non-negative by convexity of the max, zero for (a, a), and unchanged when a per-task constant is added to
+a task's Q-values.
 
 The identity ``P(a1) * E_{D1}[f] = sum_n p_n H_n(a1, a2) f_n`` removes every division, so all pairs are
 computed with one matrix product over the hypotheses: ``M1 = (p * H).T @ Q`` and
@@ -87,7 +97,7 @@ def evoi_of_pairs(
 
 
 def evoi_matrix(q: np.ndarray, weights: np.ndarray, beta: float) -> np.ndarray:
-    """EVOI of asking every pair of discrete actions (paper Eq. 3).
+    """EVOI of asking every pair of discrete actions (paper Eq. 3 as its prose reads; module docstring).
 
     :param q: Q-values Q[N, A] of N task hypotheses at the current state.
     :param weights: posterior probabilities (N,), summing to 1.
@@ -105,10 +115,11 @@ def evoi_matrix(q: np.ndarray, weights: np.ndarray, beta: float) -> np.ndarray:
 
 
 def evoi_reference(q: np.ndarray, weights: np.ndarray, beta: float, a1: int, a2: int) -> float:
-    """EVOI of one query by a literal reading of Eq. 3, one hypothesis at a time.
+    """EVOI of one query, the implemented reading (module docstring), one hypothesis at a time.
 
-    The straightforward formula, with explicit posteriors D1 and D2: the baseline for ``make bench`` and
-    the reference the vectorised path is tested against.
+    The straightforward computation, with explicit posteriors D1 and D2 and no matrix identity: the baseline
+    for ``make bench`` and the reference the vectorised path is tested against. It is not the formula the
+    paper displays as Eq. 3, which is identically zero.
     """
     q, weights = check_library_inputs(q, weights, beta)
     n_hypotheses, n_actions = q.shape

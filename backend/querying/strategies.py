@@ -73,7 +73,8 @@ class DiscreteStrategy(ABC):
 
 @dataclass(frozen=True)
 class EVOIStrategy(DiscreteStrategy):
-    """Ours: ask the pair of highest EVOI when it exceeds the threshold ``c`` (paper Eq. 3).
+    """Ours: ask the pair of highest EVOI when it exceeds the threshold ``c`` (paper Eq. 3 as its prose reads;
+    :mod:`backend.querying.evoi` says why not as displayed).
 
     ``scores`` is the full (A, A) EVOI matrix.
     """

@@ -40,7 +40,7 @@ def library(rng) -> QuadraticLibrary:
 
 
 def brute_force_evoi(library, obs, weights, beta, pair, candidate_actions):
-    """Eq. 3 with explicit posteriors, one hypothesis and one candidate at a time."""
+    """EVOI (the implemented reading of Eq. 3) with explicit posteriors, one hypothesis and one candidate at a time."""
     n = len(weights)
     q_first = [library.q(obs, pair[0][None])[k, 0] for k in range(n)]
     q_second = [library.q(obs, pair[1][None])[k, 0] for k in range(n)]

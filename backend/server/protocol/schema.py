@@ -89,7 +89,7 @@ class ConditionBase(ProtocolModel, ABC):
 
 
 class EvoiCondition(ConditionBase):
-    """Ours: ask the pair of highest expected value of information when it exceeds ``c`` (Eq. 3)."""
+    """Ours: ask the pair of highest expected value of information when it exceeds ``c`` (Eq. 3, prose reading)."""
 
     method: Literal["evoi"]
     c: NonNegativeFloat = Field(description="EVOI threshold c (same units as Q).")

@@ -1,4 +1,4 @@
-"""The pushing Q-library against per-goal evaluation, and continuous EVOI on it against a literal Eq. 3."""
+"""The pushing Q-library against per-goal evaluation, and continuous EVOI on it against a brute-force EVOI."""
 
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ def test_continuous_evoi_on_the_library_equals_a_brute_force_eq3(setting):
     pairs = sample_action_pairs(library.action_low, library.action_high, 5, rng)
     candidates = evaluate_candidates(library, obs, weights, pairs)
     # Brute force: every hypothesis's Q over the same candidate set, one goal and one action at a time, and
-    # Eq. 3 read literally for each pair (columns: N actors, the posterior mean, then the pairs' options).
+    # EVOI with explicit posteriors for each pair (columns: N actors, the posterior mean, then the pairs' options).
     q = np.array([[single_goal_q(network, obs, g, a) for a in candidates.actions] for g in goals])
     first = len(goals) + 1
     brute = [evoi_reference(q, weights, 10.0, first + 2 * k, first + 2 * k + 1) for k in range(5)]
