@@ -5,15 +5,29 @@ from __future__ import annotations
 import csv
 import itertools
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 
 @dataclass(frozen=True)
+class EpisodeRow:
+    """One episode of one sweep point (``crashed`` is None where the task cannot crash)."""
+
+    episode: int
+    queries: int
+    score: float
+    crashed: bool | None = None
+
+
+@dataclass(frozen=True)
 class SweepPoint:
-    """One (method, parameter) point of a sweep: mean queries per episode and mean score with its SE."""
+    """One (method, parameter) point of a sweep: mean queries per episode and mean score with its SE.
+
+    ``rows`` holds the point's episodes one by one when the sweep ran them (empty when read from a CSV); all
+    points of a sweep share their episodes (common random numbers), which :mod:`analysis.compare` pairs.
+    """
 
     method: str
     param: float
@@ -21,6 +35,7 @@ class SweepPoint:
     mean_score: float
     se_score: float
     episodes: int
+    rows: tuple[EpisodeRow, ...] = field(default=(), compare=False, repr=False)
 
 
 def read_points(path: Path) -> list[SweepPoint]:

@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from analysis.compare import crash_interval
 from analysis.sweeps.driving import NEVER_QUERY, DrivingPoint, DrivingSweepConfig, run_driving_points
 from analysis.teacher import Teacher
 
@@ -79,12 +80,6 @@ def paired_gain_ci(
         (gains,), np.mean, n_resamples=resamples, method="percentile", confidence_level=0.95, random_state=rng
     )
     return float(np.mean(gains)), float(result.confidence_interval.low), float(result.confidence_interval.high)
-
-
-def crash_interval(crashes: int, drives: int) -> tuple[float, float]:
-    """95% Wilson interval of a crash rate (well behaved at 0 of n)."""
-    interval = stats.binomtest(crashes, drives).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(interval.low), float(interval.high)
 
 
 def cell_row(point: DrivingPoint, reference: DrivingPoint, teacher: Teacher | None, robot_beta: float, rng) -> dict:

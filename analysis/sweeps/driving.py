@@ -33,8 +33,9 @@ import numpy as np
 
 from analysis.bots.choice import Outcome
 from analysis.bots.persona import draw_persona
+from analysis.compare import KNOWN_TASK, episodes_path, reference_jobs, write_episodes
 from analysis.metrics import repetitive_steps
-from analysis.pareto import SweepPoint, plot_frontiers
+from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
 from analysis.teacher import Teacher
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
@@ -219,14 +220,15 @@ class TeacherUtilities:
 def run_driving_episode(
     config: DrivingSweepConfig,
     network: TaskConditionedMLP,
-    agent: OnlineAgent,
+    agent: OnlineAgent | None,
     env: InterjectHighwayEnv,
     episode: int,
 ) -> DrivingEpisode:
     """One episode: the expert knows the true task; the agent acts and asks until a crash or the time limit.
 
     The true task comes from the episode's block (``episode // block_size``); the agent keeps its belief from
-    the block's previous drive.
+    the block's previous drive. ``agent`` None is the robot that knows the task: the robot's network bound to
+    the true task alone, never asking (the known-task reference of :mod:`analysis.compare`).
     """
     block, position = divmod(episode, config.block_size)
     task_rng = episode_streams(config.seed, block)[0]
@@ -239,6 +241,9 @@ def run_driving_episode(
     else:  # the block's stream gives each of its drives its own traffic
         for _ in range(position + 1):
             traffic_seed = int(task_rng.integers(2**31))
+    if agent is None:
+        known = BoundLibrary(network, encode_tasks([true_task], prior))
+        agent = OnlineAgent(known, make_discrete_strategy(*NEVER_QUERY), config.beta)
     utilities = TeacherUtilities(config, true_task)
     obs, _ = env.reset(seed=traffic_seed, options={"task": true_task})
     agent.reset(keep_belief=position > 0)
@@ -303,10 +308,10 @@ class DrivingPoint:
 def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> DrivingPoint:
     """Every evaluation episode of one (method, parameter) point."""
     network = _network(config.model_dir)
-    tasks = encode_tasks(library_tasks(config), _prior(config.model_dir))
-    agent = OnlineAgent(
-        BoundLibrary(network, tasks), make_discrete_strategy(method, param), config.beta, repeat_rule=config.repeat_rule
-    )
+    agent = None
+    if method != KNOWN_TASK[0]:
+        library = BoundLibrary(network, encode_tasks(library_tasks(config), _prior(config.model_dir)))
+        agent = OnlineAgent(library, make_discrete_strategy(method, param), config.beta, repeat_rule=config.repeat_rule)
     env = InterjectHighwayEnv(
         config={"duration": config.duration, "task_prior": _prior(config.model_dir).name}, fast=True, conditioned=True
     )
@@ -314,9 +319,9 @@ def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> 
     env.close()
     scores = np.array([r.score for r in results])
     se = float(scores.std(ddof=1) / np.sqrt(len(scores))) if len(scores) > 1 else 0.0
-    point = SweepPoint(
-        method, float(param), float(np.mean([r.queries for r in results])), float(scores.mean()), se, len(results)
-    )
+    rows = tuple(EpisodeRow(k, r.queries, r.score, r.crashed) for k, r in enumerate(results))
+    queries = float(np.mean([r.queries for r in results]))
+    point = SweepPoint(method, float(param), queries, float(scores.mean()), se, len(results), rows)
     crash_rate = float(np.mean([r.crashed for r in results]))
     return DrivingPoint(point, crash_rate, float(np.mean([r.repetitive for r in results])), tuple(results))
 
@@ -373,10 +378,14 @@ def run_driving_sweep(
     plot: Path | None = None,
     workers: int = 0,
 ) -> list[DrivingPoint]:
-    """The sweep over ``grids`` (method -> parameters): CSV, and the Pareto plot if ``plot`` is given."""
+    """The sweep over ``grids`` (method -> parameters): CSV, the per-episode table beside it (with the references
+    of :mod:`analysis.compare`), and the Pareto plot if ``plot`` is given."""
     jobs = [(config, method, float(p)) for method, params in grids.items() for p in params]
-    points = run_driving_points(jobs, workers)
+    references = reference_jobs(config, [(method, param) for _, method, param in jobs])
+    everything = run_driving_points(jobs + references, workers)
+    points = everything[: len(jobs)]
     write_driving_csv(points, out)
+    write_episodes([p.point for p in everything], episodes_path(out))
     if plot is not None:
         plot_frontiers([p.point for p in points], plot, title=f"Driving: Boltzmann expert, beta={config.beta:g}")
     return points

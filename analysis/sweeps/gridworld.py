@@ -16,7 +16,8 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from analysis.pareto import SweepPoint, plot_frontiers
+from analysis.compare import KNOWN_TASK, episodes_path, reference_jobs, write_episodes
+from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
 from backend.envs.gridworld import HORIZON, GridWorld, TabularQLibrary, value_iteration
@@ -89,12 +90,18 @@ def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.ra
     return np.random.default_rng(goal_seq), np.random.default_rng(expert_seq), np.random.default_rng(strategy_seq)
 
 
-def run_episode(config: GridSweepConfig, agent: OnlineAgent, episode: int) -> EpisodeResult:
-    """One episode: the expert knows the goal, the agent acts and asks until it terminates or 50 steps pass."""
+def run_episode(config: GridSweepConfig, agent: OnlineAgent | None, episode: int) -> EpisodeResult:
+    """One episode: the expert knows the goal, the agent acts and asks until it terminates or 50 steps pass.
+
+    ``agent`` None is the robot that knows the goal: its library holds the true goal alone, it never asks.
+    """
     world, library = gridworld_library(config.map_name)
     goal_rng, expert_rng, strategy_rng = episode_streams(config.seed, episode)
     goal_index = int(goal_rng.integers(library.n_hypotheses))
     goal = world.goals[goal_index]
+    if agent is None:
+        known = TabularQLibrary(library.q[goal_index : goal_index + 1])
+        agent = OnlineAgent(known, make_discrete_strategy("random", 0.0), config.beta)
     expert = config.make_expert()
     agent.reset()
     state, score = world.start_state, 0.0
@@ -117,12 +124,16 @@ def run_episode(config: GridSweepConfig, agent: OnlineAgent, episode: int) -> Ep
 def run_point(config: GridSweepConfig, method: str, param: float) -> SweepPoint:
     """Run every episode of one (method, parameter) point."""
     _, library = gridworld_library(config.map_name)
-    agent = OnlineAgent(library, make_discrete_strategy(method, param), config.beta, repeat_rule=config.repeat_rule)
+    agent = None
+    if method != KNOWN_TASK[0]:
+        strategy = make_discrete_strategy(method, param)
+        agent = OnlineAgent(library, strategy, config.beta, repeat_rule=config.repeat_rule)
     results = [run_episode(config, agent, k) for k in range(config.episodes)]
     scores = np.array([r.score for r in results])
     queries = np.array([r.queries for r in results])
     se = float(scores.std(ddof=1) / np.sqrt(len(scores))) if len(scores) > 1 else 0.0
-    return SweepPoint(method, float(param), float(queries.mean()), float(scores.mean()), se, len(results))
+    rows = tuple(EpisodeRow(k, r.queries, r.score) for k, r in enumerate(results))
+    return SweepPoint(method, float(param), float(queries.mean()), float(scores.mean()), se, len(results), rows)
 
 
 def _run_job(job: tuple[GridSweepConfig, str, float]) -> SweepPoint:
@@ -161,9 +172,14 @@ def write_csv(points: list[SweepPoint], out: Path) -> None:
 def run_gridworld_sweep(
     config: GridSweepConfig, out: Path, plot: Path | None = None, workers: int = 0
 ) -> list[SweepPoint]:
-    """The full sweep of one variant: CSV, and the Pareto plot if ``plot`` is given."""
-    points = run_points(sweep_jobs(config), workers)
+    """The full sweep of one variant: CSV, the per-episode table beside it (with the references of
+    :mod:`analysis.compare`), and the Pareto plot if ``plot`` is given."""
+    jobs = sweep_jobs(config)
+    references = reference_jobs(config, [(method, param) for _, method, param in jobs])
+    everything = run_points(jobs + references, workers)
+    points = everything[: len(jobs)]
     write_csv(points, out)
+    write_episodes(everything, episodes_path(out))
     if plot is not None:
         title = f"GridWorld {config.map_name}: {config.expert} expert, beta={config.beta:g}"
         plot_frontiers(points, plot, title=title)

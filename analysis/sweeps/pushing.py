@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from analysis.pareto import SweepPoint, plot_frontiers
+from analysis.compare import KNOWN_TASK, NEVER_ASK, episodes_path, reference_jobs, write_episodes
+from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
 from backend.agent import OnlineAgent
 from backend.compute import use_one_thread
 from backend.envs.pushing import PlanarPushEnv, goal_reached, sample_goals
@@ -111,11 +112,18 @@ def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.ra
 
 
 def run_pushing_episode(
-    config: PushingSweepConfig, network: GoalConditionedActorCritic, agent: OnlineAgent, episode: int
+    config: PushingSweepConfig, network: GoalConditionedActorCritic, agent: OnlineAgent | None, episode: int
 ) -> PushingEpisode:
-    """One episode: the expert knows the true goal; the agent asks and acts for the env's horizon."""
+    """One episode: the expert knows the true goal; the agent asks and acts for the env's horizon.
+
+    ``agent`` None is the robot that knows the goal: the actor-critic bound to the true goal alone, never
+    asking (the known-task reference of :mod:`analysis.compare`).
+    """
     task_rng, expert_rng, strategy_rng = episode_streams(config.seed, episode)
     true_goal = sample_goals(task_rng, 1)[0]
+    if agent is None:
+        strategy = make_continuous_strategy(*NEVER_ASK, config.n_pairs)
+        agent = OnlineAgent(GoalLibrary(network, true_goal[None, :]), strategy, config.beta, n_hypotheses=1)
     env = PlanarPushEnv()
     obs, _ = env.reset(seed=int(task_rng.integers(2**31)), options={"goal": true_goal})
     start_distance = float(np.linalg.norm(env.block - env.goal))
@@ -149,18 +157,21 @@ def run_pushing_point(config: PushingSweepConfig, method: str, param: float) -> 
     use_one_thread()
     network = _network(config.model_dir)
     goals = library_goals(config)
-    agent = OnlineAgent(
-        GoalLibrary(network, goals),
-        make_continuous_strategy(method, param, config.n_pairs),
-        config.beta,
-        n_hypotheses=goals.shape[0],
-        max_queries_per_step=config.max_queries_per_step,
-    )
+    agent = None
+    if method != KNOWN_TASK[0]:
+        agent = OnlineAgent(
+            GoalLibrary(network, goals),
+            make_continuous_strategy(method, param, config.n_pairs),
+            config.beta,
+            n_hypotheses=goals.shape[0],
+            max_queries_per_step=config.max_queries_per_step,
+        )
     results = [run_pushing_episode(config, network, agent, k) for k in range(config.episodes)]
     scores = np.array([r.score for r in results])
     se = float(scores.std(ddof=1) / np.sqrt(len(scores))) if len(scores) > 1 else 0.0
     queries = float(np.mean([r.queries for r in results]))
-    point = SweepPoint(method, float(param), queries, float(scores.mean()), se, len(results))
+    rows = tuple(EpisodeRow(k, r.queries, r.score) for k, r in enumerate(results))
+    point = SweepPoint(method, float(param), queries, float(scores.mean()), se, len(results), rows)
     return PushingPoint(point, float(np.mean([r.success for r in results])))
 
 
@@ -207,8 +218,11 @@ def run_pushing_sweep(
 ) -> list[PushingPoint]:
     """The sweep over ``grids`` (method -> parameters): CSV, and the Pareto plot if ``plot`` is given."""
     jobs = [(config, method, float(p)) for method, params in grids.items() for p in params]
-    points = run_pushing_points(jobs, workers)
+    references = reference_jobs(config, [(method, param) for _, method, param in jobs])
+    everything = run_pushing_points(jobs + references, workers)
+    points = everything[: len(jobs)]
     write_pushing_csv(points, out)
+    write_episodes([p.point for p in everything], episodes_path(out))
     if plot is not None:
         title = f"Block pushing: Boltzmann expert, beta={config.beta:g}, M={config.n_pairs}"
         plot_frontiers([p.point for p in points], plot, title=title)

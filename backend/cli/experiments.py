@@ -407,6 +407,31 @@ def robustness(
     typer.echo(f"wrote {out / 'robustness.csv'} and {out / 'robustness.png'}")
 
 
+def compare(
+    episodes: Annotated[Path, typer.Option(help="A sweep's per-episode table (the *_episodes.csv beside its CSV).")],
+    out: Annotated[Path, typer.Option(help="Folder for compare.csv, differences.csv, crashes.csv and summary.md.")],
+    budgets: Annotated[
+        str,
+        typer.Option(
+            help="Questions per episode to compare at, comma-separated (default: four up to the "
+            "largest every method reaches)."
+        ),
+    ] = "",
+    seed: Annotated[int, typer.Option(help="Seed of the bootstrap.")] = 0,
+) -> None:
+    """EVOI against each baseline at matched numbers of questions, and each method's share of the gap between
+    never asking and knowing the task, with 95% BCa bootstrap intervals over episodes (analysis.compare)."""
+    from analysis.compare import read_episodes, write_comparison
+
+    chosen = [float(b) for b in budgets.split(",")] if budgets else None
+    try:
+        summary = write_comparison(read_episodes(episodes), out, chosen, seed)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--episodes") from exc
+    typer.echo(summary)
+    typer.echo(f"wrote {out}")
+
+
 def bench(
     name: Annotated[str | None, typer.Argument(help="One benchmark to run (default: all).")] = None,
     out_dir: Annotated[Path, typer.Option(help="Folder for the JSON results.")] = Path("var/bench"),
