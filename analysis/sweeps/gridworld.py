@@ -140,9 +140,9 @@ def _run_job(job: tuple[GridSweepConfig, str, float]) -> SweepPoint:
     return run_point(*job)
 
 
-def sweep_jobs(config: GridSweepConfig) -> list[tuple[GridSweepConfig, str, float]]:
-    """Every (config, method, parameter) of the paper's grids."""
-    return [(config, method, float(p)) for method in METHODS for p in log_grid(*PAPER_GRIDS[method])]
+def sweep_jobs(config: GridSweepConfig, every: int = 1) -> list[tuple[GridSweepConfig, str, float]]:
+    """Every (config, method, parameter) of the paper's grids, or every ``every``-th parameter of each."""
+    return [(config, method, float(p)) for method in METHODS for p in log_grid(*PAPER_GRIDS[method])[::every]]
 
 
 def run_points(jobs: list[tuple[GridSweepConfig, str, float]], workers: int = 0) -> list[SweepPoint]:
@@ -170,11 +170,11 @@ def write_csv(points: list[SweepPoint], out: Path) -> None:
 
 
 def run_gridworld_sweep(
-    config: GridSweepConfig, out: Path, plot: Path | None = None, workers: int = 0
+    config: GridSweepConfig, out: Path, plot: Path | None = None, workers: int = 0, every: int = 1
 ) -> list[SweepPoint]:
     """The full sweep of one variant: CSV, the per-episode table beside it (with the references of
     :mod:`analysis.compare`), and the Pareto plot if ``plot`` is given."""
-    jobs = sweep_jobs(config)
+    jobs = sweep_jobs(config, every)
     references = reference_jobs(config, [(method, param) for _, method, param in jobs])
     everything = run_points(jobs + references, workers)
     points = everything[: len(jobs)]

@@ -62,13 +62,16 @@ def sweep_gridworld(
     beta: Annotated[
         float, typer.Option(help="Precision of the robot's human model (and of a Boltzmann expert).")
     ] = 10.0,
+    every: Annotated[
+        int, typer.Option(help="Run every k-th parameter of each grid (a thinner sweep at a k-th of the cost).")
+    ] = 1,
     workers: Workers = 0,
 ) -> None:
     """Run the paper's GridWorld parameter grids for EVOI, Uncertainty and Random."""
     from analysis.sweeps.gridworld import GridSweepConfig, run_gridworld_sweep
 
     config = GridSweepConfig(map_name=map_name, episodes=episodes, seed=seed, expert=expert, beta=beta)
-    run_gridworld_sweep(config, out=out, plot=plot, workers=workers)
+    run_gridworld_sweep(config, out=out, plot=plot, workers=workers, every=every)
 
 
 def parse_grids(specs: list[str]) -> dict[str, tuple[float, ...]]:
