@@ -44,7 +44,7 @@ KNOWN_TASK = ("known", 0.0)
 NEVER_ASK = ("random", 0.0)
 #: The method whose advantage is measured.
 PROPOSED = "evoi"
-EPISODE_COLUMNS = ("method", "param", "episode", "queries", "score", "crashed")
+EPISODE_COLUMNS = ("method", "param", "episode", "queries", "score", "crashed", "belief_max")
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 4000
 
@@ -52,11 +52,10 @@ BOOTSTRAP_RESAMPLES = 4000
 def write_episodes(points: Iterable[SweepPoint], out: Path) -> Path:
     """The per-episode table of a sweep's points (their ``rows``), columns :data:`EPISODE_COLUMNS`."""
     frame = pd.DataFrame(
-        [(p.method, p.param, r.episode, r.queries, r.score, r.crashed) for p in points for r in p.rows],
+        [(p.method, p.param, r.episode, r.queries, r.score, r.crashed, r.belief_max) for p in points for r in p.rows],
         columns=list(EPISODE_COLUMNS),
     )
-    if frame["crashed"].isna().all():
-        frame = frame.drop(columns="crashed")
+    frame = frame.drop(columns=[c for c in ("crashed", "belief_max") if frame[c].isna().all()])
     out.parent.mkdir(parents=True, exist_ok=True)
     frame.to_csv(out, index=False, float_format="%.6g")
     return out

@@ -19,6 +19,8 @@ class EpisodeRow:
     queries: int
     score: float
     crashed: bool | None = None
+    belief_max: float | None = None
+    """The largest posterior probability when the episode ended, where the sweep records it (driving)."""
 
 
 @dataclass(frozen=True)

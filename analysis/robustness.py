@@ -21,7 +21,7 @@ Columns of :func:`robustness_table` (one row per method and teacher):
 | ``queries`` | mean questions per drive |
 | ``score`` | mean return under the participant's stated task |
 | ``gain``, ``gain_low``, ``gain_high`` | mean paired score gain over never asking and its 95% bootstrap CI |
-| ``lane_adherence`` | mean share of steps in the preferred lane, lane-priority participants |
+| ``lane_adherence`` | mean share of 15 Hz sub-steps in the preferred lane, lane-priority participants |
 | ``speed_nonadherence`` | mean relative speed gap, speed-priority participants |
 | ``crash_rate``, ``crash_low``, ``crash_high`` | share of drives that crashed and its 95% Wilson interval |
 """

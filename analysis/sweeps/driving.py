@@ -129,11 +129,13 @@ class DrivingEpisode:
     steps: int
     repetitive: int  # decision steps asking the previous step's question again (analysis.metrics)
     lane_adherence: float = 0.0
-    """Share of policy steps that end in the true task's preferred lane."""
+    """Share of the 15 Hz sub-steps in the true task's preferred lane (as :mod:`analysis.metrics` over frames)."""
     speed_nonadherence: float = 0.0
-    """|mean speed - desired speed| / desired speed over the policy steps (the paper's measure, as a fraction)."""
+    """|mean speed - desired speed| / desired speed over the 15 Hz sub-steps (the paper's measure, a fraction)."""
     priority: str = ""
     """The persona's stated priority (``lane`` or ``speed``) for persona tasks; empty for prior tasks."""
+    belief_max: float = 0.0
+    """The largest posterior probability of any hypothesis when the drive ended (1 / N: nothing learnt)."""
 
 
 @cache
@@ -267,8 +269,8 @@ def run_driving_episode(
         obs, reward, terminated, truncated, info = env.step(int(decision.action))
         score += float(reward)
         steps += 1
-        lanes.append(int(env.vehicle.lane_index[2]))
-        speeds.append(float(env.vehicle.speed))
+        lanes += [sub.lane for sub in info["substeps"]]
+        speeds += [sub.speed for sub in info["substeps"]]
         if terminated or truncated:
             crashed = bool(info.get("crashed", False))
             return DrivingEpisode(
@@ -280,6 +282,7 @@ def run_driving_episode(
                 lane_adherence=float(np.mean(np.array(lanes) == true_task.preferred_lane)),
                 speed_nonadherence=abs(float(np.mean(speeds)) - true_task.desired_speed) / true_task.desired_speed,
                 priority=persona.priority if persona is not None else "",
+                belief_max=float(agent.belief.posterior().max()),
             )
 
 
@@ -319,7 +322,7 @@ def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> 
     env.close()
     scores = np.array([r.score for r in results])
     se = float(scores.std(ddof=1) / np.sqrt(len(scores))) if len(scores) > 1 else 0.0
-    rows = tuple(EpisodeRow(k, r.queries, r.score, r.crashed) for k, r in enumerate(results))
+    rows = tuple(EpisodeRow(k, r.queries, r.score, r.crashed, r.belief_max) for k, r in enumerate(results))
     queries = float(np.mean([r.queries for r in results]))
     point = SweepPoint(method, float(param), queries, float(scores.mean()), se, len(results), rows)
     crash_rate = float(np.mean([r.crashed for r in results]))
