@@ -5,32 +5,35 @@
 #
 # The paper's method parameters (Ours c = 0.05, Uncertainty 46, Random p = 0.2, beta 10) are on its Q
 # scale; the ones below are calibrated for the shipped driving model (task prior v2, 100k steps) so that
-# every method asks about 8 questions per 40 s drive, as in the paper's Table I, with
-#   interject calibrate --protocol study_protocols/paper_driving_study.yaml --target-queries 8
-# (simulated participants as `interject bots` answers: see analysis/results/driving/README.md).
+# every method asks about 8 questions per 40 s drive averaged over a block (the belief carried from drive to
+# drive, as in the study), as in the paper's Table I, with
+#   interject calibrate --protocol study_protocols/paper_driving_study.yaml --target-queries 8 \
+#       --teacher beta=5,mistake=0.1 --episodes 12 --tolerance 0.05
+# (simulated participants as `interject bots` answers, imperfect: see analysis/results/driving/README.md).
 # Recalibrate when the model changes.
 schema_version: 1
 slug: paper-driving-study
 title: Teaching a self-driving car your preferences
 description: >-
   Replication of the driving user study of "Active Reward Learning from Online Preferences" (Myers, Biyik,
-  Sadigh): 3 conditions x 5 episodes of 40 s, seeds 1..5 in every condition, 5 s countdown.
+  Sadigh): 3 conditions x 5 episodes of 40 s, seeds 1..5 in every condition in a balanced (Latin square)
+  order, 5 s countdown.
 environment: highway
 
 conditions:
   - id: ours
     method: evoi
-    c: 0.00523299      # EVOI threshold (units of Q): 7.6 simulated queries per drive
+    c: 0.000421697     # EVOI threshold (units of Q): 7.95 simulated queries per drive over a block
     beta: 10            # precision of the robot's Boltzmann model of the person (Eq. 1)
     repeat_rule: exclude
   - id: uncertainty
     method: uncertainty
-    threshold: 0.0805842  # posterior variance of Q(s, a*) (units of Q^2): 8.1 queries per drive
+    threshold: 0.082047  # posterior variance of Q(s, a*) (units of Q^2): 7.92 queries per drive over a block
     beta: 10
     repeat_rule: exclude
   - id: random
     method: random
-    p: 0.1875          # query probability per 1 Hz decision: 7.3 queries per drive
+    p: 0.203125         # query probability per 1 Hz decision: 7.93 queries per drive over a block
     beta: 10
     repeat_rule: exclude
 
@@ -38,6 +41,7 @@ episodes:
   per_condition: 5
   duration_s: 40        # [s] simulated; 15 Hz simulation, 1 Hz decisions
   seeds: [1, 2, 3, 4, 5]  # the same five scenarios in every condition
+  order: latin_square   # each scenario equally often at each drive position: position and scenario unconfounded
   countdown_s: 5        # [s] before each episode, as in the original interface
 
 counterbalancing:
@@ -46,6 +50,7 @@ counterbalancing:
 
 entry:
   prolific: true
+  prolific_study_id: paper-driving-study   # replace with your Prolific study id: links must carry it as STUDY_ID
   links: true
   anonymous: false
 
