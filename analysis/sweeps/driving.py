@@ -136,6 +136,10 @@ class DrivingEpisode:
     """The persona's stated priority (``lane`` or ``speed``) for persona tasks; empty for prior tasks."""
     belief_max: float = 0.0
     """The largest posterior probability of any hypothesis when the drive ended (1 / N: nothing learnt)."""
+    mean_speed: float = 0.0
+    """[m/s] the ego's mean speed over the drive's 15 Hz sub-steps."""
+    substeps: int = 0
+    """The drive's 15 Hz sub-steps (weights to pool drives into a block's measures, as the study's metrics do)."""
 
 
 @cache
@@ -283,6 +287,8 @@ def run_driving_episode(
                 speed_nonadherence=abs(float(np.mean(speeds)) - true_task.desired_speed) / true_task.desired_speed,
                 priority=persona.priority if persona is not None else "",
                 belief_max=float(agent.belief.posterior().max()),
+                mean_speed=float(np.mean(speeds)),
+                substeps=len(speeds),
             )
 
 
