@@ -32,7 +32,7 @@ from typing import Literal
 import numpy as np
 
 from analysis.bots.choice import Outcome
-from analysis.bots.persona import draw_persona
+from analysis.bots.persona import Persona, draw_persona
 from analysis.compare import KNOWN_TASK, episodes_path, reference_jobs, write_episodes
 from analysis.metrics import repetitive_steps
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
@@ -174,6 +174,12 @@ def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.ra
 def persona_task(rng: np.random.Generator, prior: TaskPrior) -> DrivingTask:
     """The stated-preference task of a persona drawn as ``interject bots`` draws them."""
     return draw_persona(rng).task_under(prior)
+
+
+def block_persona(config: DrivingSweepConfig, block: int) -> Persona:
+    """The persona of simulated participant ``block`` (``tasks="persona"``): the first draw of its block's stream,
+    as :func:`run_driving_episode` draws it."""
+    return draw_persona(episode_streams(config.seed, block)[0])
 
 
 def block_seeds(config: DrivingSweepConfig, block: int) -> list[int]:

@@ -410,6 +410,72 @@ def robustness(
     typer.echo(f"wrote {out / 'robustness.csv'} and {out / 'robustness.png'}")
 
 
+def power(
+    protocol: Annotated[Path, typer.Option(help="Calibrated protocol: its conditions, library, seeds and order.")],
+    n: Annotated[str, typer.Option("--n", help="Study sizes to try, comma-separated.")] = "10,15,20,30,40",
+    replicates: Annotated[int, typer.Option(help="Studies drawn from the pool per size.")] = 200,
+    pool: Annotated[int, typer.Option(help="Simulated participants in the pool (cached and reused).")] = 40,
+    teacher: TeacherOption = "beta=5,mistake=0.1",
+    seed: Annotated[int, typer.Option(help="Seed of the pool's participants and of the drawn studies.")] = 0,
+    out: Annotated[Path, typer.Option(help="Folder for power.csv, recommended.csv, the plots and summary.md.")] = Path(
+        "var/power/result"
+    ),
+    cache_dir: Annotated[Path, typer.Option(help="Where simulated pools are kept for reuse.")] = Path("var/power"),
+    model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
+    workers: Workers = 0,
+) -> None:
+    """How many participants the protocol needs: the power of its Table I tests by simulation (analysis.power)."""
+    from analysis.power import PowerCondition, cached_pool, pool_key, power_table, simulate_pool, write_power
+    from analysis.sweeps.driving import DrivingSweepConfig, expert_config
+    from analysis.teacher import parse_teacher
+    from backend.envs.scenarios import design_rows
+    from backend.server.protocol.loader import load_protocol
+    from models.driving.artifact import PRETRAINED_DIR, read_manifest
+
+    loaded = load_protocol(protocol)
+    study = loaded.protocol
+    try:
+        simulated = expert_config("bot", parse_teacher(teacher) if teacher else None)
+        sizes = [int(v) for v in n.split(",")]
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from exc
+    directory = model_dir or PRETRAINED_DIR
+    simulation = DrivingSweepConfig(
+        n_hypotheses=study.hypotheses.count,
+        library_seed=study.hypotheses.seed,
+        seed=seed,
+        duration=int(study.episodes.duration_s),
+        model_dir=directory,
+        scenario_order=study.episodes.order,
+        order_seed=study.episodes.order_seed,
+        **simulated,
+    )
+    conditions = [
+        PowerCondition(c.id, c.method, c.parameter, c.beta, tuple(study.seeds_for(i)), i)
+        for i, c in enumerate(study.conditions)
+    ]
+    block = study.episodes.per_condition
+    rows = design_rows(len(conditions[0].seeds), study.episodes.order)
+    key = pool_key(
+        protocol=loaded.sha256,
+        teacher=simulation.teacher,
+        pool=pool,
+        seed=seed,
+        model=read_manifest(directory)["sha256"],
+    )
+    path = cache_dir / f"pool-{study.slug}-{key}.csv"
+    typer.echo(f"pool: {pool} participants x {len(conditions)} blocks of {block} drives ({path})")
+    typer.echo(f"teacher: {simulation.teacher.describe()}")
+    people = cached_pool(path, lambda: simulate_pool(simulation, conditions, pool, block, rows, workers))
+    ids = [c.id for c in conditions]
+    table = power_table(people, ids, sizes, replicates, seed=seed, workers=workers or 1)
+    summary = write_power(
+        table, out, protocol=protocol.name, teacher=simulation.teacher.describe(), pool=pool, replicates=replicates
+    )
+    typer.echo(summary)
+    typer.echo(f"wrote {out}")
+
+
 def compare(
     episodes: Annotated[Path, typer.Option(help="A sweep's per-episode table (the *_episodes.csv beside its CSV).")],
     out: Annotated[Path, typer.Option(help="Folder for compare.csv, differences.csv, crashes.csv and summary.md.")],
