@@ -221,12 +221,19 @@ def crash_interval(crashes: int, drives: int) -> tuple[float, float]:
 
 
 def crash_rates(table: pd.DataFrame) -> pd.DataFrame:
-    """Each point's crash rate with its 95% Wilson interval (tables with a ``crashed`` column)."""
+    """Each point's crash rate with its 95% Wilson interval (tables with a ``crashed`` column), and where the
+    table records it, the mean largest posterior probability at the end of crashed and of safe drives."""
     rows = []
     for (method, param), group in table.groupby(["method", "param"], sort=True):
-        crashes, drives = int(group["crashed"].astype(bool).sum()), len(group)
-        rows.append((method, param, drives, crashes, crashes / drives, *crash_interval(crashes, drives)))
-    return pd.DataFrame(rows, columns=["method", "param", "drives", "crashes", "crash_rate", "crash_low", "crash_high"])
+        crashed = group["crashed"].astype(bool)
+        crashes, drives = int(crashed.sum()), len(group)
+        row = {"method": method, "param": param, "drives": drives, "crashes": crashes, "crash_rate": crashes / drives}
+        row["crash_low"], row["crash_high"] = crash_interval(crashes, drives)
+        if "belief_max" in group.columns:
+            row["belief_max_crashed"] = float(group.loc[crashed, "belief_max"].mean()) if crashes else np.nan
+            row["belief_max_safe"] = float(group.loc[~crashed, "belief_max"].mean()) if crashes < drives else np.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def summary_markdown(scores: pd.DataFrame, differences: pd.DataFrame) -> str:
