@@ -53,7 +53,8 @@ class Belief:
     def posterior(self) -> np.ndarray:
         """Posterior probabilities (N,), summing to 1."""
         shifted = np.exp(self._log_weights - self._log_weights.max())
-        return shifted / shifted.sum()
+        posterior: np.ndarray = shifted / shifted.sum()
+        return posterior
 
     def update(self, q_chosen: np.ndarray, q_other: np.ndarray, beta: float) -> None:
         """Bayes update with one answer: the person chose the option whose Q-values are ``q_chosen``.

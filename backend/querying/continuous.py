@@ -63,12 +63,12 @@ class CandidateValues:
     @property
     def mean_column(self) -> int:
         """Column of the posterior-mean action in ``q``."""
-        return self.q.shape[0]
+        return int(self.q.shape[0])
 
     @property
     def pair_offset(self) -> int:
         """Column of the first option of the first sampled pair in ``q``."""
-        return self.q.shape[0] + 1
+        return int(self.q.shape[0]) + 1
 
 
 def sample_action_pairs(low: np.ndarray, high: np.ndarray, n_pairs: int, rng: np.random.Generator) -> np.ndarray:
@@ -141,7 +141,9 @@ class ContinuousEVOIStrategy(ContinuousStrategy):
     n_pairs: int = 200
     name: str = "evoi"
 
-    def decide(self, library, obs, weights, beta, rng):
+    def decide(
+        self, library: ActorCriticLibrary, obs: np.ndarray, weights: np.ndarray, beta: float, rng: np.random.Generator
+    ) -> Decision:
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
         scores = continuous_evoi(cands, weights, beta)
         best = int(np.argmax(scores))
@@ -162,7 +164,9 @@ class ContinuousUncertaintyStrategy(ContinuousStrategy):
     n_pairs: int = 200
     name: str = "uncertainty"
 
-    def decide(self, library, obs, weights, beta, rng):
+    def decide(
+        self, library: ActorCriticLibrary, obs: np.ndarray, weights: np.ndarray, beta: float, rng: np.random.Generator
+    ) -> Decision:
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
         q_star = cands.q[:, cands.mean_column]
         mean = weights @ q_star
@@ -203,7 +207,9 @@ class ContinuousRandomStrategy(ContinuousStrategy):
     n_pairs: int = 1
     name: str = "random"
 
-    def decide(self, library, obs, weights, beta, rng):
+    def decide(
+        self, library: ActorCriticLibrary, obs: np.ndarray, weights: np.ndarray, beta: float, rng: np.random.Generator
+    ) -> Decision:
         draw = float(rng.random())
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
         scores = np.array([draw])

@@ -44,3 +44,17 @@ class Decision:
     def is_query(self) -> bool:
         """True when the robot asks before acting."""
         return self.kind is DecisionKind.QUERY
+
+    @property
+    def query_pair(self) -> tuple[Any, Any]:
+        """The two options asked; a decision that acts has none (ValueError)."""
+        if self.pair is None:
+            raise ValueError("a decision that acts asks no pair")
+        return self.pair
+
+    @property
+    def query_option_q(self) -> np.ndarray:
+        """Both options' Q under every hypothesis (N, 2); a decision that acts has none (ValueError)."""
+        if self.option_q is None:
+            raise ValueError("a decision that acts has no options")
+        return self.option_q

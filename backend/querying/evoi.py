@@ -93,7 +93,8 @@ def evoi_of_pairs(
     after_first = weighted.T @ q
     after_second = expected_q[None, :] - after_first
     gain = after_first.max(axis=1) + after_second.max(axis=1) - expected_q.max()
-    return np.maximum(gain, 0.0)
+    clipped: np.ndarray = np.maximum(gain, 0.0)
+    return clipped
 
 
 def evoi_matrix(q: np.ndarray, weights: np.ndarray, beta: float) -> np.ndarray:
@@ -131,9 +132,9 @@ def evoi_reference(q: np.ndarray, weights: np.ndarray, beta: float, a1: int, a2:
         if evidence <= 0.0:
             return 0.0
         posterior = [weights[n] * likelihood[n] / evidence for n in range(n_hypotheses)]
-        return max(sum(posterior[n] * q[n, a] for n in range(n_hypotheses)) for a in range(n_actions))
+        return float(max(sum(posterior[n] * q[n, a] for n in range(n_hypotheses)) for a in range(n_actions)))
 
     value_now = max(sum(weights[n] * q[n, a] for n in range(n_hypotheses)) for a in range(n_actions))
     value_first = value_after(h_first, p_first)
     value_second = value_after([1.0 - h for h in h_first], p_second)
-    return p_first * value_first + p_second * value_second - value_now
+    return float(p_first * value_first + p_second * value_second - value_now)

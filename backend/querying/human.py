@@ -12,20 +12,23 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 from backend.querying.errors import ValueRangeError
 
 
-def preference_probability(q_first: np.ndarray, q_second: np.ndarray, beta: float) -> np.ndarray:
+def preference_probability(q_first: npt.ArrayLike, q_second: npt.ArrayLike, beta: float) -> np.ndarray:
     """Probability that the first option is preferred, elementwise over hypotheses (Eq. 1)."""
     diff = np.asarray(q_first, dtype=float) - np.asarray(q_second, dtype=float)
-    return 0.5 * (1.0 + np.tanh(0.5 * beta * diff))
+    probability: np.ndarray = 0.5 * (1.0 + np.tanh(0.5 * beta * diff))
+    return probability
 
 
-def log_preference_probability(q_chosen: np.ndarray, q_other: np.ndarray, beta: float) -> np.ndarray:
+def log_preference_probability(q_chosen: npt.ArrayLike, q_other: npt.ArrayLike, beta: float) -> np.ndarray:
     """``log H(chosen, other)`` without underflow: ``-log(1 + exp(-beta * (Q_chosen - Q_other)))``."""
     diff = np.asarray(q_chosen, dtype=float) - np.asarray(q_other, dtype=float)
-    return -np.logaddexp(0.0, -beta * diff)
+    log_probability: np.ndarray = -np.logaddexp(0.0, -beta * diff)
+    return log_probability
 
 
 class SimulatedExpert(Protocol):
@@ -50,11 +53,11 @@ class BoltzmannHuman:
         if not np.isfinite(self.beta) or self.beta < 0:
             raise ValueRangeError(f"beta must be a finite non-negative number, got {self.beta!r}")
 
-    def probability_first(self, q_first: np.ndarray, q_second: np.ndarray) -> np.ndarray:
+    def probability_first(self, q_first: npt.ArrayLike, q_second: npt.ArrayLike) -> np.ndarray:
         """Probability of preferring the first option, per hypothesis."""
         return preference_probability(q_first, q_second, self.beta)
 
-    def log_likelihood(self, q_chosen: np.ndarray, q_other: np.ndarray) -> np.ndarray:
+    def log_likelihood(self, q_chosen: npt.ArrayLike, q_other: npt.ArrayLike) -> np.ndarray:
         """Log-likelihood of the observed choice, per hypothesis."""
         return log_preference_probability(q_chosen, q_other, self.beta)
 

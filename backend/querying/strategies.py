@@ -9,7 +9,7 @@ state (``excluded``) are never asked again; see :mod:`backend.querying.repeat`.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,7 +86,14 @@ class EVOIStrategy(DiscreteStrategy):
         if not np.isfinite(self.c) or self.c < 0:
             raise ValueRangeError(f"EVOI threshold c must be finite and non-negative, got {self.c!r}")
 
-    def decide(self, q, weights, beta, rng, excluded=()):
+    def decide(
+        self,
+        q: np.ndarray,
+        weights: np.ndarray,
+        beta: float,
+        rng: np.random.Generator,
+        excluded: Collection[Pair] = (),
+    ) -> Decision:
         q, weights = check_library_inputs(q, weights, beta)
         n_actions = q.shape[1]
         first, second = unordered_pairs(n_actions)
@@ -122,7 +129,14 @@ class UncertaintyStrategy(DiscreteStrategy):
         if not np.isfinite(self.threshold) or self.threshold < 0:
             raise ValueRangeError(f"uncertainty threshold must be finite and non-negative, got {self.threshold!r}")
 
-    def decide(self, q, weights, beta, rng, excluded=()):
+    def decide(
+        self,
+        q: np.ndarray,
+        weights: np.ndarray,
+        beta: float,
+        rng: np.random.Generator,
+        excluded: Collection[Pair] = (),
+    ) -> Decision:
         q, weights = check_library_inputs(q, weights, beta)
         expected_q = weights @ q
         variance = weights @ (q - expected_q) ** 2
@@ -147,7 +161,14 @@ class RandomStrategy(DiscreteStrategy):
         if not 0.0 <= self.p <= 1.0:
             raise ValueRangeError(f"query probability p must lie in [0, 1], got {self.p!r}")
 
-    def decide(self, q, weights, beta, rng, excluded=()):
+    def decide(
+        self,
+        q: np.ndarray,
+        weights: np.ndarray,
+        beta: float,
+        rng: np.random.Generator,
+        excluded: Collection[Pair] = (),
+    ) -> Decision:
         q, weights = check_library_inputs(q, weights, beta)
         expected_q = weights @ q
         draw = float(rng.random())
@@ -158,7 +179,11 @@ class RandomStrategy(DiscreteStrategy):
 
 def make_discrete_strategy(method: str, parameter: float) -> DiscreteStrategy:
     """Build a strategy from its method name ("evoi", "uncertainty", "random") and its one parameter."""
-    builders = {"evoi": EVOIStrategy, "uncertainty": UncertaintyStrategy, "random": RandomStrategy}
+    builders: dict[str, Callable[[float], DiscreteStrategy]] = {
+        "evoi": EVOIStrategy,
+        "uncertainty": UncertaintyStrategy,
+        "random": RandomStrategy,
+    }
     if method not in builders:
         raise ValueRangeError(f"unknown method {method!r}; expected one of {sorted(builders)}")
     return builders[method](parameter)
