@@ -1,4 +1,4 @@
-"""The online agent: a Q-library, a belief over its hypotheses and a querying strategy.
+"""The online agents: a Q-library, a belief over its hypotheses and a querying strategy.
 
 One decision point (one state) goes::
 
@@ -10,13 +10,19 @@ One decision point (one state) goes::
         decision = agent.decide(rng)   # decide again at the same state (it may ask again)
     env.step(decision.action)
 
-The same agent drives the simulations (with a simulated expert) and the study server (with a person).
+:class:`OnlineAgent` (discrete actions, a :class:`HypothesisLibrary` and a
+:class:`~backend.querying.DiscreteStrategy`) and :class:`ContinuousAgent` (vector actions, an
+:class:`~backend.querying.ActorCriticLibrary` and a :class:`~backend.querying.ContinuousStrategy`) share
+the belief, the per-state cap and the query bookkeeping of :class:`QueryingAgent`; each pairs its library
+with the one strategy family that reads it, so a checker sees every call. The same agents drive the
+simulations (with a simulated expert) and the study server (with a person).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Protocol
+from abc import ABC, abstractmethod
+from typing import Any, Generic, NamedTuple, Protocol, TypeVar
 
 import numpy as np
 
@@ -30,7 +36,9 @@ from backend.querying import (
     RepeatRule,
     ValueRangeError,
 )
-from backend.querying.strategies import normalise_pair
+from backend.querying.strategies import Pair, normalise_pair
+
+ActionT = TypeVar("ActionT")
 
 
 class HypothesisLibrary(Protocol):
@@ -50,43 +58,31 @@ class AgentStateError(RuntimeError):
     """The agent was used out of order (decide before observe, learn without an open query)."""
 
 
-class OnlineAgent:
-    """Acts in an environment and asks a person pairwise action queries when its strategy says so.
+class Answer(NamedTuple):
+    """One answer at the current state: the unordered pair asked (None for vector actions), the option
+    chosen (0 or 1) and both options' Q under every hypothesis (N, 2)."""
 
-    :param library: a :class:`HypothesisLibrary` (discrete actions) or an
-        :class:`~backend.querying.ActorCriticLibrary` (continuous actions), matching ``strategy``.
-    :param strategy: the querying rule (EVOI, Uncertainty or Random, discrete or continuous).
+    pair: Pair | None
+    chosen: int
+    option_q: np.ndarray
+
+
+class QueryingAgent(ABC, Generic[ActionT]):
+    """What both agents share: the belief, the per-state cap on queries and the answers at this state.
+
+    :param n_hypotheses: number of hypotheses N of the library.
     :param beta: precision of the Boltzmann model the robot assumes for the person.
-    :param n_hypotheses: number of hypotheses of the library (needed for continuous libraries).
     :param prior: prior over the hypotheses; uniform if omitted.
-    :param repeat_rule: what to do when the next decision at the same state is a pair just answered.
     :param max_queries_per_step: safety cap on queries at one state; the agent acts once it is reached.
     """
 
-    def __init__(
-        self,
-        library: HypothesisLibrary | ActorCriticLibrary,
-        strategy: DiscreteStrategy | ContinuousStrategy,
-        beta: float,
-        *,
-        n_hypotheses: int | None = None,
-        prior: np.ndarray | None = None,
-        repeat_rule: RepeatRule = RepeatRule.EXCLUDE,
-        max_queries_per_step: int = 10,
-    ) -> None:
+    def __init__(self, n_hypotheses: int, beta: float, prior: np.ndarray | None, max_queries_per_step: int) -> None:
         if max_queries_per_step < 0:
             raise ValueRangeError("max_queries_per_step must be non-negative")
-        self.library = library
-        self.strategy = strategy
         self.beta = float(beta)
-        self.repeat_rule = RepeatRule(repeat_rule)
         self.max_queries_per_step = max_queries_per_step
-        self.continuous = isinstance(strategy, ContinuousStrategy)
-        size = n_hypotheses if n_hypotheses is not None else library.n_hypotheses  # type: ignore[union-attr]
-        self.belief = Belief(size, prior)
-        self._obs: Any = None
-        self._q: np.ndarray | None = None
-        self._asked: list[tuple[Any, int, np.ndarray]] = []
+        self.belief = Belief(n_hypotheses, prior)
+        self._asked: list[Answer] = []
         self._open: Decision | None = None
         self.n_queries = 0
         self.n_reused_answers = 0
@@ -96,21 +92,34 @@ class OnlineAgent:
         """Number of queries answered at the current state."""
         return len(self._asked)
 
-    @property
-    def current_q(self) -> np.ndarray | None:
-        """Q[N, A] at the current state (discrete libraries only)."""
-        return self._q
-
+    @abstractmethod
     def observe(self, obs: Any) -> None:
-        """Enter a new state: compute its Q-values once and forget the pairs answered at the last one."""
-        self._obs = obs
-        self._q = None if self.continuous else np.asarray(self.library.q_values(obs), dtype=float)  # type: ignore[union-attr]
-        self._asked = []
-        self._open = None
+        """Enter a new state and forget the pairs answered at the last one."""
+
+    @abstractmethod
+    def act(self) -> ActionT:
+        """The action of the evaluation policy at the current state, without asking."""
+
+    @property
+    @abstractmethod
+    def _observed(self) -> bool:
+        """Whether observe() has given the agent a state to decide at."""
+
+    @abstractmethod
+    def _strategy_decision(self, rng: np.random.Generator) -> Decision:
+        """The strategy's decision at the current state under the current posterior."""
+
+    @abstractmethod
+    def _pair_key(self, decision: Decision) -> Pair | None:
+        """The key under which an answered pair is remembered at this state (None: not compared)."""
+
+    def _repeats_last_answer(self, decision: Decision) -> bool:
+        """Whether ``decision`` asks again what was just answered and the last answer is reused instead."""
+        return False
 
     def decide(self, rng: np.random.Generator) -> Decision:
         """Act or ask at the current state, applying the repeat rule and the per-state cap."""
-        if self._obs is None and self._q is None:
+        if not self._observed:
             raise AgentStateError("decide() needs observe() first")
         while True:
             decision = self._strategy_decision(rng)
@@ -120,14 +129,8 @@ class OnlineAgent:
             if self.queries_at_state >= self.max_queries_per_step:
                 self._open = None
                 return dataclasses.replace(decision, kind=DecisionKind.ACT, pair=None, option_q=None)
-            previous = self._asked[-1] if self._asked else None
-            if (
-                self.repeat_rule is RepeatRule.REUSE
-                and previous is not None
-                and not self.continuous
-                and normalise_pair(*decision.pair) == previous[0]
-            ):
-                self._reuse_answer(previous)
+            if self._repeats_last_answer(decision):
+                self._reuse_answer(self._asked[-1])
                 continue
             self._open = decision
             return decision
@@ -140,39 +143,161 @@ class OnlineAgent:
             raise ValueRangeError(f"chosen must be 0 or 1, got {chosen!r}")
         option_q = decision.option_q
         self.belief.update(option_q[:, chosen], option_q[:, 1 - chosen], self.beta)
-        key = None if self.continuous else normalise_pair(*decision.pair)
-        self._asked.append((key, chosen, option_q))
+        self._asked.append(Answer(self._pair_key(decision), chosen, option_q))
         self.n_queries += 1
         self._open = None
-
-    def act(self) -> Any:
-        """The action of the evaluation policy at the current state, without asking."""
-        weights = self.belief.posterior()
-        if self.continuous:
-            return weights @ np.asarray(self.library.actions(self._obs), dtype=float)  # type: ignore[union-attr]
-        return int(np.argmax(weights @ self._q))
 
     def reset(self, keep_belief: bool = False) -> None:
         """Start a new episode; the belief returns to the prior unless ``keep_belief``."""
         if not keep_belief:
             self.belief.reset()
-        self._obs = None
-        self._q = None
-        self._asked = []
-        self._open = None
+        self._forget_state()
         self.n_queries = 0
         self.n_reused_answers = 0
 
-    def _strategy_decision(self, rng: np.random.Generator) -> Decision:
-        weights = self.belief.posterior()
-        if self.continuous:
-            return self.strategy.decide(self.library, self._obs, weights, self.beta, rng)  # type: ignore[call-arg]
-        excluded = {entry[0] for entry in self._asked} if self.repeat_rule is RepeatRule.EXCLUDE else ()
-        return self.strategy.decide(self._q, weights, self.beta, rng, excluded)  # type: ignore[call-arg]
+    def _forget_state(self) -> None:
+        """Drop the current state and its answers (a subclass also drops what it computed there)."""
+        self._asked = []
+        self._open = None
 
-    def _reuse_answer(self, previous: tuple[Any, int, np.ndarray]) -> None:
+    def _reuse_answer(self, previous: Answer) -> None:
         """The original prototype's handling of a repeated pair: apply the last answer's likelihood again."""
-        _, chosen, option_q = previous
-        self.belief.update(option_q[:, chosen], option_q[:, 1 - chosen], self.beta)
+        option_q = previous.option_q
+        self.belief.update(option_q[:, previous.chosen], option_q[:, 1 - previous.chosen], self.beta)
         self._asked.append(previous)
         self.n_reused_answers += 1
+
+
+class OnlineAgent(QueryingAgent[int]):
+    """Acts with discrete actions and asks a person pairwise action queries when its strategy says so.
+
+    :param library: the Q-library of the N hypotheses.
+    :param strategy: the querying rule (EVOI, Uncertainty or Random).
+    :param beta: precision of the Boltzmann model the robot assumes for the person.
+    :param prior: prior over the hypotheses; uniform if omitted.
+    :param repeat_rule: what to do when the next decision at the same state is a pair just answered.
+    :param max_queries_per_step: safety cap on queries at one state; the agent acts once it is reached.
+    """
+
+    def __init__(
+        self,
+        library: HypothesisLibrary,
+        strategy: DiscreteStrategy,
+        beta: float,
+        *,
+        prior: np.ndarray | None = None,
+        repeat_rule: RepeatRule = RepeatRule.EXCLUDE,
+        max_queries_per_step: int = 10,
+    ) -> None:
+        if not isinstance(strategy, DiscreteStrategy):
+            raise TypeError(f"OnlineAgent takes a DiscreteStrategy, got {type(strategy).__name__} (ContinuousAgent?)")
+        super().__init__(library.n_hypotheses, beta, prior, max_queries_per_step)
+        self.library = library
+        self.strategy = strategy
+        self.repeat_rule = RepeatRule(repeat_rule)
+        self._q: np.ndarray | None = None
+
+    @property
+    def current_q(self) -> np.ndarray | None:
+        """Q[N, A] at the current state."""
+        return self._q
+
+    def observe(self, obs: Any) -> None:
+        """Enter a new state: compute its Q-values once and forget the pairs answered at the last one."""
+        self._forget_state()
+        self._q = np.asarray(self.library.q_values(obs), dtype=float)
+
+    def act(self) -> int:
+        """The action of highest posterior-expected Q at the current state, without asking."""
+        return int(np.argmax(self.belief.posterior() @ self._observed_q()))
+
+    @property
+    def _observed(self) -> bool:
+        return self._q is not None
+
+    def _observed_q(self) -> np.ndarray:
+        if self._q is None:
+            raise AgentStateError("the agent needs observe() first")
+        return self._q
+
+    def _strategy_decision(self, rng: np.random.Generator) -> Decision:
+        excluded: set[Pair] = set()
+        if self.repeat_rule is RepeatRule.EXCLUDE:
+            excluded = {answer.pair for answer in self._asked if answer.pair is not None}
+        return self.strategy.decide(self._observed_q(), self.belief.posterior(), self.beta, rng, excluded)
+
+    def _pair_key(self, decision: Decision) -> Pair:
+        first, second = decision.query_pair
+        return normalise_pair(int(first), int(second))
+
+    def _repeats_last_answer(self, decision: Decision) -> bool:
+        return (
+            self.repeat_rule is RepeatRule.REUSE
+            and bool(self._asked)
+            and self._pair_key(decision) == self._asked[-1].pair
+        )
+
+    def _forget_state(self) -> None:
+        super()._forget_state()
+        self._q = None
+
+
+class ContinuousAgent(QueryingAgent[np.ndarray]):
+    """Acts with vector actions and asks a person to compare two sampled actions when its strategy says so.
+
+    Sampled pairs are never the same twice, so there is no repeat rule.
+
+    :param library: the N task actor-critics.
+    :param strategy: the continuous querying rule (EVOI, Uncertainty or Random).
+    :param beta: precision of the Boltzmann model the robot assumes for the person.
+    :param n_hypotheses: number of hypotheses of the library (an actor-critic library does not say).
+    :param prior: prior over the hypotheses; uniform if omitted.
+    :param max_queries_per_step: safety cap on queries at one state; the agent acts once it is reached.
+    """
+
+    def __init__(
+        self,
+        library: ActorCriticLibrary,
+        strategy: ContinuousStrategy,
+        beta: float,
+        *,
+        n_hypotheses: int,
+        prior: np.ndarray | None = None,
+        max_queries_per_step: int = 10,
+    ) -> None:
+        if not isinstance(strategy, ContinuousStrategy):
+            raise TypeError(f"ContinuousAgent takes a ContinuousStrategy, got {type(strategy).__name__}")
+        super().__init__(n_hypotheses, beta, prior, max_queries_per_step)
+        self.library = library
+        self.strategy = strategy
+        self._obs: np.ndarray | None = None
+
+    def observe(self, obs: Any) -> None:
+        """Enter a new state and forget the pairs answered at the last one."""
+        self._forget_state()
+        self._obs = obs
+
+    def act(self) -> np.ndarray:
+        """The posterior mean of the task actors' actions at the current state, without asking."""
+        actions = np.asarray(self.library.actions(self._observed_obs()), dtype=float)
+        mean: np.ndarray = self.belief.posterior() @ actions
+        return mean
+
+    @property
+    def _observed(self) -> bool:
+        return self._obs is not None
+
+    def _observed_obs(self) -> np.ndarray:
+        if self._obs is None:
+            raise AgentStateError("the agent needs observe() first")
+        return self._obs
+
+    def _strategy_decision(self, rng: np.random.Generator) -> Decision:
+        return self.strategy.decide(self.library, self._observed_obs(), self.belief.posterior(), self.beta, rng)
+
+    def _pair_key(self, decision: Decision) -> None:
+        return None
+
+    def _forget_state(self) -> None:
+        super()._forget_state()
+        self._obs = None

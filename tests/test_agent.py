@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from backend.agent import AgentStateError, OnlineAgent
+from backend.agent import AgentStateError, ContinuousAgent, OnlineAgent
 from backend.querying import (
     ArgmaxHuman,
     Belief,
@@ -125,7 +125,7 @@ def test_reset_returns_to_the_prior_unless_kept(rng):
 
 def test_continuous_agent_asks_and_acts_with_vectors(rng):
     library = QuadraticLibrary(rng.uniform(-1, 1, size=(5, 2)))
-    agent = OnlineAgent(library, ContinuousEVOIStrategy(c=1e-3, n_pairs=40), beta=10.0, n_hypotheses=5)
+    agent = ContinuousAgent(library, ContinuousEVOIStrategy(c=1e-3, n_pairs=40), beta=10.0, n_hypotheses=5)
     true_goal = library.goals[2]
     expert = ArgmaxHuman()
     agent.observe(0.0)
@@ -140,3 +140,18 @@ def test_continuous_agent_asks_and_acts_with_vectors(rng):
     assert asked >= 1
     assert decision.action.shape == (2,)
     assert int(np.argmax(agent.belief.posterior())) == 2
+
+
+def test_each_agent_refuses_the_other_family_of_strategy(rng):
+    library = QuadraticLibrary(rng.uniform(-1, 1, size=(5, 2)))
+    with pytest.raises(TypeError, match="ContinuousAgent"):
+        OnlineAgent(FixedLibrary(Q), ContinuousEVOIStrategy(c=1e-3), beta=1.0)  # type: ignore[arg-type]  # wrong on purpose
+    with pytest.raises(TypeError, match="ContinuousStrategy"):
+        ContinuousAgent(library, EVOIStrategy(0.0), beta=1.0, n_hypotheses=5)  # type: ignore[arg-type]  # wrong on purpose
+
+
+def test_continuous_agent_decides_only_after_observing(rng):
+    library = QuadraticLibrary(rng.uniform(-1, 1, size=(5, 2)))
+    agent = ContinuousAgent(library, ContinuousEVOIStrategy(c=1e-3, n_pairs=4), beta=1.0, n_hypotheses=5)
+    with pytest.raises(AgentStateError):
+        agent.decide(rng)

@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from analysis.compare import KNOWN_TASK, NEVER_ASK, episodes_path, reference_jobs, write_episodes
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
-from backend.agent import OnlineAgent
+from backend.agent import ContinuousAgent
 from backend.compute import use_one_thread
 from backend.envs.pushing import PlanarPushEnv, goal_reached, sample_goals
 from backend.querying import (
@@ -112,7 +112,7 @@ def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.ra
 
 
 def run_pushing_episode(
-    config: PushingSweepConfig, network: GoalConditionedActorCritic, agent: OnlineAgent | None, episode: int
+    config: PushingSweepConfig, network: GoalConditionedActorCritic, agent: ContinuousAgent | None, episode: int
 ) -> PushingEpisode:
     """One episode: the expert knows the true goal; the agent asks and acts for the env's horizon.
 
@@ -123,7 +123,7 @@ def run_pushing_episode(
     true_goal = sample_goals(task_rng, 1)[0]
     if agent is None:
         strategy = make_continuous_strategy(*NEVER_ASK, config.n_pairs)
-        agent = OnlineAgent(GoalLibrary(network, true_goal[None, :]), strategy, config.beta, n_hypotheses=1)
+        agent = ContinuousAgent(GoalLibrary(network, true_goal[None, :]), strategy, config.beta, n_hypotheses=1)
     env = PlanarPushEnv()
     obs, _ = env.reset(seed=int(task_rng.integers(2**31)), options={"goal": true_goal})
     start_distance = float(np.linalg.norm(env.block - env.goal))
@@ -159,7 +159,7 @@ def run_pushing_point(config: PushingSweepConfig, method: str, param: float) -> 
     goals = library_goals(config)
     agent = None
     if method != KNOWN_TASK[0]:
-        agent = OnlineAgent(
+        agent = ContinuousAgent(
             GoalLibrary(network, goals),
             make_continuous_strategy(method, param, config.n_pairs),
             config.beta,
