@@ -39,6 +39,7 @@ from backend.querying import (
 from backend.querying.strategies import Pair, normalise_pair
 
 ActionT = TypeVar("ActionT")
+ObsT = TypeVar("ObsT")
 
 
 class HypothesisLibrary(Protocol):
@@ -242,10 +243,11 @@ class OnlineAgent(QueryingAgent[int]):
         self._q = None
 
 
-class ContinuousAgent(QueryingAgent[np.ndarray]):
+class ContinuousAgent(QueryingAgent[np.ndarray], Generic[ObsT]):
     """Acts with vector actions and asks a person to compare two sampled actions when its strategy says so.
 
-    Sampled pairs are never the same twice, so there is no repeat rule.
+    Sampled pairs are never the same twice, so there is no repeat rule. ``ObsT`` is the library's
+    observation type (a goal env's dict for pushing).
 
     :param library: the N task actor-critics.
     :param strategy: the continuous querying rule (EVOI, Uncertainty or Random).
@@ -257,7 +259,7 @@ class ContinuousAgent(QueryingAgent[np.ndarray]):
 
     def __init__(
         self,
-        library: ActorCriticLibrary,
+        library: ActorCriticLibrary[ObsT],
         strategy: ContinuousStrategy,
         beta: float,
         *,
@@ -270,9 +272,9 @@ class ContinuousAgent(QueryingAgent[np.ndarray]):
         super().__init__(n_hypotheses, beta, prior, max_queries_per_step)
         self.library = library
         self.strategy = strategy
-        self._obs: np.ndarray | None = None
+        self._obs: ObsT | None = None
 
-    def observe(self, obs: Any) -> None:
+    def observe(self, obs: ObsT) -> None:
         """Enter a new state and forget the pairs answered at the last one."""
         self._forget_state()
         self._obs = obs
@@ -287,7 +289,7 @@ class ContinuousAgent(QueryingAgent[np.ndarray]):
     def _observed(self) -> bool:
         return self._obs is not None
 
-    def _observed_obs(self) -> np.ndarray:
+    def _observed_obs(self) -> ObsT:
         if self._obs is None:
             raise AgentStateError("the agent needs observe() first")
         return self._obs

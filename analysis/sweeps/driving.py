@@ -36,6 +36,7 @@ from analysis.bots.persona import draw_persona
 from analysis.compare import KNOWN_TASK, episodes_path, reference_jobs, write_episodes
 from analysis.metrics import repetitive_steps
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
+from analysis.sweeps.streams import episode_streams
 from analysis.teacher import Teacher
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
@@ -159,12 +160,6 @@ def library_tasks(config: DrivingSweepConfig) -> list[DrivingTask]:
     return sample_tasks(np.random.default_rng(config.library_seed), config.n_hypotheses, _prior(config.model_dir))
 
 
-def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-    """Independent (task and traffic, expert, strategy) generators of one evaluation episode."""
-    streams = np.random.SeedSequence([seed, episode]).spawn(3)
-    return tuple(np.random.default_rng(s) for s in streams)  # type: ignore[return-value]
-
-
 def persona_task(rng: np.random.Generator, prior: TaskPrior) -> DrivingTask:
     """The stated-preference task of a persona drawn as ``interject bots`` draws them."""
     return draw_persona(rng).task_under(prior)
@@ -208,7 +203,7 @@ class TeacherUtilities:
             self.features = self.network.task_features(true_task.encode(_prior(directory, role))[None])
 
     def pair(self, env: InterjectHighwayEnv, obs: np.ndarray, first: int, second: int) -> tuple[float, float]:
-        if self.network is None:
+        if self.network is None or self.features is None:
             return (
                 self.teacher.clip_utility(preview_outcomes(env, first), self.task),
                 self.teacher.clip_utility(preview_outcomes(env, second), self.task),
@@ -259,7 +254,7 @@ def run_driving_episode(
         agent.observe(obs)
         decision = agent.decide(strategy_rng)
         while decision.is_query:
-            first, second = decision.pair
+            first, second = decision.query_pair
             asked.append((steps, first, second))
             chosen = 0 if first_is_chosen(first, second, obs) else 1
             agent.learn(decision, chosen)

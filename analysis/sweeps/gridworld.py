@@ -18,6 +18,7 @@ from rich.table import Table
 
 from analysis.compare import KNOWN_TASK, episodes_path, reference_jobs, write_episodes
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
+from analysis.sweeps.streams import episode_streams
 from backend.agent import OnlineAgent
 from backend.compute import run_jobs
 from backend.envs.gridworld import HORIZON, GridWorld, TabularQLibrary, value_iteration
@@ -84,12 +85,6 @@ def gridworld_library(map_name: str) -> tuple[GridWorld, TabularQLibrary]:
     return world, TabularQLibrary(value_iteration(world))
 
 
-def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-    """Independent (goal, expert, strategy) generators for one episode."""
-    goal_seq, expert_seq, strategy_seq = np.random.SeedSequence([seed, episode]).spawn(3)
-    return np.random.default_rng(goal_seq), np.random.default_rng(expert_seq), np.random.default_rng(strategy_seq)
-
-
 def run_episode(config: GridSweepConfig, agent: OnlineAgent | None, episode: int) -> EpisodeResult:
     """One episode: the expert knows the goal, the agent acts and asks until it terminates or 50 steps pass.
 
@@ -110,7 +105,7 @@ def run_episode(config: GridSweepConfig, agent: OnlineAgent | None, episode: int
         q_true = library.q[goal_index, state]
         decision = agent.decide(strategy_rng)
         while decision.is_query:
-            first, second = decision.pair
+            first, second = decision.query_pair
             chosen = 0 if expert.prefers_first(q_true[first], q_true[second], expert_rng) else 1
             agent.learn(decision, chosen)
             decision = agent.decide(strategy_rng)

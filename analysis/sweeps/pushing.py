@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from analysis.compare import KNOWN_TASK, NEVER_ASK, episodes_path, reference_jobs, write_episodes
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
+from analysis.sweeps.streams import episode_streams
 from backend.agent import ContinuousAgent
 from backend.compute import use_one_thread
 from backend.envs.pushing import PlanarPushEnv, goal_reached, sample_goals
@@ -105,14 +106,11 @@ def library_goals(config: PushingSweepConfig) -> np.ndarray:
     return sample_goals(np.random.default_rng(config.library_seed), config.n_hypotheses)
 
 
-def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-    """Independent (goal and start, expert, strategy) generators of one evaluation episode."""
-    streams = np.random.SeedSequence([seed, episode]).spawn(3)
-    return tuple(np.random.default_rng(s) for s in streams)  # type: ignore[return-value]
-
-
 def run_pushing_episode(
-    config: PushingSweepConfig, network: GoalConditionedActorCritic, agent: ContinuousAgent | None, episode: int
+    config: PushingSweepConfig,
+    network: GoalConditionedActorCritic,
+    agent: ContinuousAgent[dict[str, np.ndarray]] | None,
+    episode: int,
 ) -> PushingEpisode:
     """One episode: the expert knows the true goal; the agent asks and acts for the env's horizon.
 
@@ -134,7 +132,7 @@ def run_pushing_episode(
         agent.observe(obs)
         decision = agent.decide(strategy_rng)
         while decision.is_query:
-            q_true = expert_library.q(obs, np.stack(decision.pair))[0]
+            q_true = expert_library.q(obs, np.stack(decision.query_pair))[0]
             chosen = 0 if expert.prefers_first(q_true[0], q_true[1], expert_rng) else 1
             agent.learn(decision, chosen)
             decision = agent.decide(strategy_rng)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -28,21 +28,25 @@ from backend.querying.errors import ShapeError, ValueRangeError
 from backend.querying.evoi import check_library_inputs, evoi_of_pairs
 from backend.querying.human import preference_probability
 
+ObsT = TypeVar("ObsT")
+ObsT_contra = TypeVar("ObsT_contra", contravariant=True)
 
-class ActorCriticLibrary(Protocol):
+
+class ActorCriticLibrary(Protocol[ObsT_contra]):
     """A library of N task-conditioned actor-critics for one continuous control problem.
 
-    ``action_low`` and ``action_high`` bound the action box (d,).
+    ``action_low`` and ``action_high`` bound the action box (d,). The observation type is the library's own
+    (an array, or a goal env's dict): the querying core passes it through without reading it.
     """
 
     action_low: np.ndarray
     action_high: np.ndarray
 
-    def actions(self, obs: np.ndarray) -> np.ndarray:
+    def actions(self, obs: ObsT_contra) -> np.ndarray:
         """Each task's actor action pi(s; omega_n), shape (N, d)."""
         ...
 
-    def q(self, obs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    def q(self, obs: ObsT_contra, actions: np.ndarray) -> np.ndarray:
         """Q(s, a_k; omega_n) for every hypothesis n and every action a_k of ``actions`` (K, d): shape (N, K)."""
         ...
 
@@ -83,7 +87,7 @@ def sample_action_pairs(low: np.ndarray, high: np.ndarray, n_pairs: int, rng: np
 
 
 def evaluate_candidates(
-    library: ActorCriticLibrary, obs: np.ndarray, weights: np.ndarray, pairs: np.ndarray
+    library: ActorCriticLibrary[ObsT], obs: ObsT, weights: np.ndarray, pairs: np.ndarray
 ) -> CandidateValues:
     """One batched critic call for the actors' actions, the posterior-mean action and the sampled options."""
     actor_actions = np.asarray(library.actions(obs), dtype=float)
@@ -114,11 +118,11 @@ class ContinuousStrategy(ABC):
 
     @abstractmethod
     def decide(
-        self, library: ActorCriticLibrary, obs: np.ndarray, weights: np.ndarray, beta: float, rng: np.random.Generator
+        self, library: ActorCriticLibrary[ObsT], obs: ObsT, weights: np.ndarray, beta: float, rng: np.random.Generator
     ) -> Decision:
         """Decide at one state: act with a vector action, or ask two vector actions."""
 
-    def _sample(self, library: ActorCriticLibrary, rng: np.random.Generator) -> np.ndarray:
+    def _sample(self, library: ActorCriticLibrary[Any], rng: np.random.Generator) -> np.ndarray:
         return sample_action_pairs(library.action_low, library.action_high, self.n_pairs, rng)
 
     @staticmethod
@@ -142,7 +146,7 @@ class ContinuousEVOIStrategy(ContinuousStrategy):
     name: str = "evoi"
 
     def decide(
-        self, library: ActorCriticLibrary, obs: np.ndarray, weights: np.ndarray, beta: float, rng: np.random.Generator
+        self, library: ActorCriticLibrary[ObsT], obs: ObsT, weights: np.ndarray, beta: float, rng: np.random.Generator
     ) -> Decision:
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
         scores = continuous_evoi(cands, weights, beta)
@@ -165,7 +169,7 @@ class ContinuousUncertaintyStrategy(ContinuousStrategy):
     name: str = "uncertainty"
 
     def decide(
-        self, library: ActorCriticLibrary, obs: np.ndarray, weights: np.ndarray, beta: float, rng: np.random.Generator
+        self, library: ActorCriticLibrary[ObsT], obs: ObsT, weights: np.ndarray, beta: float, rng: np.random.Generator
     ) -> Decision:
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
         q_star = cands.q[:, cands.mean_column]
@@ -208,7 +212,7 @@ class ContinuousRandomStrategy(ContinuousStrategy):
     name: str = "random"
 
     def decide(
-        self, library: ActorCriticLibrary, obs: np.ndarray, weights: np.ndarray, beta: float, rng: np.random.Generator
+        self, library: ActorCriticLibrary[ObsT], obs: ObsT, weights: np.ndarray, beta: float, rng: np.random.Generator
     ) -> Decision:
         draw = float(rng.random())
         cands = evaluate_candidates(library, obs, weights, self._sample(library, rng))
