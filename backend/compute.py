@@ -13,7 +13,7 @@ import multiprocessing
 import os
 import sys
 from collections.abc import Callable, Sequence
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
@@ -40,7 +40,7 @@ def _one_thread_then(function: Callable[[Job], Result], job: Job) -> Result:
     return function(job)
 
 
-class _Call:
+class _Call(Generic[Job, Result]):
     """A picklable ``job -> function(job)`` on one thread (lambdas do not cross to spawned workers)."""
 
     def __init__(self, function: Callable[[Job], Result]) -> None:

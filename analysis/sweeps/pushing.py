@@ -17,20 +17,17 @@ end).
 from __future__ import annotations
 
 import csv
-import multiprocessing
-import os
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from analysis.compare import KNOWN_TASK, NEVER_ASK, episodes_path, reference_jobs, write_episodes
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
 from analysis.sweeps.streams import episode_streams
 from backend.agent import ContinuousAgent
-from backend.compute import use_one_thread
+from backend.compute import run_jobs, use_one_thread
 from backend.envs.pushing import PlanarPushEnv, goal_reached, sample_goals
 from backend.querying import (
     BoltzmannHuman,
@@ -179,11 +176,7 @@ def _run_star(job: tuple[PushingSweepConfig, str, float]) -> PushingPoint:
 
 def run_pushing_points(jobs: list[tuple[PushingSweepConfig, str, float]], workers: int = 0) -> list[PushingPoint]:
     """Run points in worker processes (``workers=0``: one per core), in job order, with a progress bar."""
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        return [_run_star(job) for job in tqdm(jobs, desc="pushing sweep", unit="point")]
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        return list(tqdm(pool.imap(_run_star, jobs), total=len(jobs), desc="pushing sweep", unit="point"))
+    return run_jobs(_run_star, jobs, workers, desc="pushing sweep")
 
 
 def write_pushing_csv(points: list[PushingPoint], out: Path) -> None:

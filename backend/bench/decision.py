@@ -58,7 +58,7 @@ def run() -> BenchResult:
     use_one_thread()
     rng = np.random.default_rng(0)
     network, source = bench_network(rng)
-    linear = []
+    linear: list[torch.nn.Module] = []
     for k, layer in enumerate(network.layers):
         module = torch.nn.Linear(layer.weight.shape[1], layer.weight.shape[0])
         module.weight.data = torch.from_numpy(layer.weight.copy())

@@ -33,6 +33,18 @@ def _actions(seed: int, n: int) -> list[int]:
     return [int(a) for a in rng.choice(5, size=n, p=[0.15, 0.4, 0.15, 0.15, 0.15])]
 
 
+def _bare_env(fast: bool) -> InterjectHighwayEnv:
+    return InterjectHighwayEnv(fast=fast)
+
+
+def _rendering_env(fast: bool) -> InterjectHighwayEnv:
+    return InterjectHighwayEnv(fast=fast, render_mode="rgb_array")
+
+
+def _capturing_env(fast: bool) -> InterjectHighwayEnv:
+    return InterjectHighwayEnv(fast=fast, render_mode="rgb_array", capture_frames=True)
+
+
 def _paired_costs(
     make_env: Callable[[bool], InterjectHighwayEnv], work: Callable[[InterjectHighwayEnv, int], None]
 ) -> tuple[float, float]:
@@ -124,20 +136,16 @@ def run() -> BenchResult:
     """Per-policy-step CPU cost of fast vs stock road, bare, rendered, rendered and encoded, and previews."""
     encoder = FrameEncoder()
     cases = []
-    specs = [
-        ("policy step (15 sub-steps)", {}, _step),
-        ("policy step + 15 frames rendered", {"render_mode": "rgb_array", "capture_frames": True}, _step),
-        (
-            "policy step + 15 frames rendered + PNG-encoded",
-            {"render_mode": "rgb_array", "capture_frames": True},
-            _step_encode(encoder),
-        ),
-        ("query: 2 rendered 1 s previews + the step", {"render_mode": "rgb_array"}, _preview_pair),
+    specs: list[tuple[str, Callable[[bool], InterjectHighwayEnv], Callable[[InterjectHighwayEnv, int], None]]] = [
+        ("policy step (15 sub-steps)", _bare_env, _step),
+        ("policy step + 15 frames rendered", _capturing_env, _step),
+        ("policy step + 15 frames rendered + PNG-encoded", _capturing_env, _step_encode(encoder)),
+        ("query: 2 rendered 1 s previews + the step", _rendering_env, _preview_pair),
     ]
-    for name, kwargs, work in specs:
-        ours, baseline = _paired_costs(lambda fast, kwargs=kwargs: InterjectHighwayEnv(fast=fast, **kwargs), work)
+    for name, make_env, work in specs:
+        ours, baseline = _paired_costs(make_env, work)
         cases.append(BenchCase(name, ours * 1e3, baseline * 1e3, "ms CPU per policy step"))
     cases.append(_frame_case())
     cases += _codec_cases()
-    baseline = "stock highway-env 1.12 Road and lane markings (same env, fast=False), same episodes"
-    return BenchResult("road", baseline, cases)
+    description = "stock highway-env 1.12 Road and lane markings (same env, fast=False), same episodes"
+    return BenchResult("road", description, cases)

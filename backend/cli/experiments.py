@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from backend.envs.tasks import DEFAULT_PRIOR
+
+if TYPE_CHECKING:
+    from models.driving.artifact import Role
 
 sweep_app = typer.Typer(help="Simulation sweeps with simulated experts (Pareto frontiers).", no_args_is_help=True)
 demo_app = typer.Typer(help="Short demonstrations that need nothing but this package.", no_args_is_help=True)
@@ -206,7 +209,7 @@ def train_driving(
     )
     train(config)
     if export_dir is not None:
-        role = "people" if hyper == "people" else "robot"
+        role: Role = "people" if hyper == "people" else "robot"
         typer.echo(f"wrote {export_checkpoint(checkpoint_dir, export_dir, role)}")
 
 

@@ -125,7 +125,7 @@ class FastRoadNetwork(RoadNetwork):
 
     def add_lane(self, _from: str, _to: str, lane: AbstractLane) -> None:
         super().add_lane(_from, _to, lane)
-        self._entries = None
+        self._entries: list[tuple[AbstractLane, LaneIndex]] | None = None
 
     def _lane_entries(self) -> list[tuple[AbstractLane, LaneIndex]] | None:
         """(lane, index) in the stock iteration order, or None when a lane is not a memoising straight lane.
@@ -207,6 +207,8 @@ class FastRoad(Road):
     Installed by :class:`~backend.envs.highway.InterjectHighwayEnv` when ``fast=True``; the stock ``Road``
     stays the reference path (``fast=False``) and ``tests/envs/test_fastroad.py`` proves the two agree.
     """
+
+    network: RoadNetwork
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)

@@ -16,12 +16,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import cv2
 import numpy as np
 
 from backend.envs.errors import EnvError
+
+if TYPE_CHECKING:  # highway-env loads pygame and its env registry: only the checker needs the name
+    from highway_env.envs.common.graphics import EnvViewer
 
 Codec = Literal["jpeg", "webp", "png"]
 
@@ -38,7 +41,7 @@ def ensure_offscreen_video() -> None:
     os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 
 
-def grab_frame(viewer: object) -> np.ndarray:
+def grab_frame(viewer: EnvViewer) -> np.ndarray:
     """The viewer's current picture as a C-contiguous H x W x 3 RGB array.
 
     Equal to highway-env's ``EnvViewer.get_image()`` (same surface), but read row-major in one copy: the stock

@@ -148,6 +148,10 @@ class InterjectHighwayEnv(HighwayEnv):
         5 x 5 Kinematics array (what the task-conditioned Q-networks take).
     """
 
+    # highway-env is untyped: the attributes of its env this class reassigns, as they are
+    observation_space: gym.spaces.Box
+    viewer: EnvViewer | None
+
     def __init__(
         self,
         config: dict | None = None,
@@ -202,7 +206,7 @@ class InterjectHighwayEnv(HighwayEnv):
         return self._observation(obs), info
 
     def _reset(self) -> None:
-        if self._reseeded:
+        if self._reseeded or self._task_rng is None:
             self._task_rng = np.random.default_rng(self.np_random.bit_generator.seed_seq.spawn(_TASK_STREAM)[-1])
         if self._pending_task is not None:
             self.task = self._pending_task

@@ -47,14 +47,14 @@ def fast_draw_stripes(
     if type(lane).position is not StraightLane.position:
         _STOCK["draw_stripes"].__func__(cls, lane, surface, starts, ends, lats)
         return
-    starts = np.clip(starts, 0, lane.length)
-    ends = np.clip(ends, 0, lane.length)
-    drawn = np.abs(starts - ends) > 0.5 * cls.STRIPE_LENGTH
+    start_s = np.clip(starts, 0, lane.length)
+    end_s = np.clip(ends, 0, lane.length)
+    drawn = np.abs(start_s - end_s) > 0.5 * cls.STRIPE_LENGTH
     if not drawn.any():
         return
     lateral = np.asarray(lats, dtype=np.float64)[drawn]
-    first = _stripe_pixels(lane, surface, starts[drawn], lateral)
-    last = _stripe_pixels(lane, surface, ends[drawn], lateral)
+    first = _stripe_pixels(lane, surface, start_s[drawn], lateral)
+    last = _stripe_pixels(lane, surface, end_s[drawn], lateral)
     width = max(surface.pix(cls.STRIPE_WIDTH), 1)
     for start_pixel, end_pixel in zip(first, last, strict=True):
         pygame.draw.line(surface, surface.WHITE, start_pixel, end_pixel, width)

@@ -21,12 +21,16 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DEFAULT_PRIOR, task_prior
 from models.driving.artifact import Role
+
+if TYPE_CHECKING:
+    import gymnasium
 
 CHECKPOINT_MODEL = "model.zip"
 CHECKPOINT_BUFFER = "replay_buffer.pkl"
@@ -108,7 +112,7 @@ class TrainConfig:
 def make_training_env(rank: int, seed: int, prior: str = DEFAULT_PRIOR.name):
     """A factory for env ``rank``: fast road, task-conditioned observation, omega from ``prior`` per reset."""
 
-    def build() -> InterjectHighwayEnv:
+    def build() -> gymnasium.Env:
         from gymnasium.wrappers import RecordEpisodeStatistics
 
         env = RecordEpisodeStatistics(InterjectHighwayEnv(config={"task_prior": prior}, fast=True, conditioned=True))

@@ -147,6 +147,8 @@ class GoalConditionedActorCritic:
             hidden = (features + visible @ w_obs)[:, None, :] + (actions @ w_act)[None, :, :]
             q = _mlp_rest(hidden.reshape(n * k, -1), rest).reshape(n, k)
             best = q if best is None else np.minimum(best, q)
+        if best is None:
+            raise NetworkFormatError("the network has no critic")
         return best
 
     def _check_visible(self, visible: np.ndarray) -> np.ndarray:
