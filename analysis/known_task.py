@@ -21,7 +21,7 @@ import pandas as pd
 import typer
 
 from analysis.data import StudyData, load_study
-from analysis.metrics import stated_preferences, stated_task, study_episodes, study_prior
+from analysis.metrics import stated_by_participant, stated_task, study_episodes, study_prior
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DrivingTask
@@ -53,14 +53,14 @@ def known_task_metrics(data: StudyData, model_dir: Path = PRETRAINED_DIR, worker
     if prior != network_prior:
         raise KnownTaskError(f"the study's task prior is {prior.name!r}, the network's {network_prior.name!r}")
     episodes = study_episodes(data).merge(data["episodes"][["id", "seed"]], left_on="episode_id", right_on="id")
-    preferences = stated_preferences(data).set_index("participant")
+    preferences = stated_by_participant(data)
     people, jobs = [], []
     for participant, group in episodes.groupby("participant", sort=True):
-        task = stated_task(preferences.loc[participant], prior) if participant in preferences.index else None
+        task = stated_task(preferences[participant], prior) if participant in preferences else None
         if task is None:
             continue
         scenarios = sorted(set(zip(group["seed"].astype(int), group["duration_s"].astype(float), strict=True)))
-        people.append((participant, task, preferences.loc[participant]["priority"], len(scenarios)))
+        people.append((participant, task, preferences[participant]["priority"], len(scenarios)))
         jobs += [(model_dir, task, seed, duration) for seed, duration in scenarios]
     drives = iter(run_jobs(drive_known_task, jobs, workers, desc="known-task drives"))
     rows = []

@@ -31,7 +31,7 @@ participants (the protocol's ``episodes.order``) is that a change over the block
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Hashable, Iterable, Iterator
 
 import numpy as np
 import pandas as pd
@@ -46,6 +46,9 @@ from backend.envs.tasks import DrivingTask, StatedPreferences, TaskPrior, task_f
 PRIOR_BEFORE_RECORDING = "v1"
 LIKERT_ITEMS = ("important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well")
 METRIC_COLUMNS = ("participant", "condition", "metric", "value", "synthetic", "protocol_sha256")
+# (participant, condition, metric, value) and (episode id, metric, value): ids as the tables hold them
+MetricRow = tuple[Hashable, Hashable, str, float]
+EpisodeMetricRow = tuple[Hashable, str, float]
 EPISODE_METRIC_COLUMNS = (
     "participant",
     "condition",
@@ -77,13 +80,25 @@ def stated_preferences(data: StudyData) -> pd.DataFrame:
     wide = pre.pivot_table(index="participant_id", columns="item_id", values="value_text", aggfunc="first")
     speeds = pre[pre["item_id"] == "preferred_speed_m_s"].set_index("participant_id")["value_number"]
     frame = pd.DataFrame(index=wide.index)
-    frame["preferred_lane"] = pd.to_numeric(wide.get("preferred_lane"), errors="coerce")
+    frame["preferred_lane"] = pd.to_numeric(_answers(wide, "preferred_lane"), errors="coerce")
     frame["preferred_speed_m_s"] = speeds.reindex(frame.index)
-    frame["priority"] = wide.get("priority")
-    frame["gender"] = wide.get("gender")
+    frame["priority"] = _answers(wide, "priority")
+    frame["gender"] = _answers(wide, "gender")
     public = data["participants"].set_index("id")["public_id"]
     frame.insert(0, "participant", public.reindex(frame.index).to_numpy())
     return frame.reset_index(names="participant_id")
+
+
+def _answers(wide: pd.DataFrame, item: str) -> pd.Series:
+    """The column of one pre-survey item, all missing when nobody answered it."""
+    if item in wide.columns:
+        return wide[item]
+    return pd.Series(None, index=wide.index, dtype=object)
+
+
+def stated_by_participant(data: StudyData) -> dict[Hashable, pd.Series]:
+    """The :func:`stated_preferences` row of every participant who answered the pre-survey, by public id."""
+    return dict(stated_preferences(data).set_index("participant").iterrows())
 
 
 def study_episodes(data: StudyData) -> pd.DataFrame:
@@ -139,7 +154,7 @@ def participant_metrics(data: StudyData) -> pd.DataFrame:
     """Every measure of the module docstring for every participant x condition (long form)."""
     episodes = study_episodes(data)
     per_episode = _per_episode(data, episodes)
-    rows: list[tuple[str, str, str, float]] = []
+    rows: list[MetricRow] = []
     grouped = per_episode.groupby(["participant", "condition"], sort=True)
     for (participant, condition), group in grouped:
         rows.append((participant, condition, "queries", float(group["queries"].mean())))
@@ -159,11 +174,11 @@ def _with_stated_preferences(
 ) -> Iterator[tuple[tuple[object, ...], pd.Series, pd.DataFrame]]:
     """(key, stated preferences, rows) for each group by ``by`` (columns of ``episodes``, the participant's
     first) of ``table``'s rows of ``episodes``; participants who stated no preferences are left out."""
-    preferences = stated_preferences(data).set_index("participant")
+    preferences = stated_by_participant(data)
     rows = data[table].merge(episodes[list(dict.fromkeys(("episode_id", "participant", *by)))], on="episode_id")
     for key, group in rows.groupby(list(by), sort=True):
-        if key[0] in preferences.index:
-            yield key, preferences.loc[key[0]], group
+        if key[0] in preferences:
+            yield key, preferences[key[0]], group
 
 
 def _adherence(stated: pd.Series, frames: pd.DataFrame) -> list[tuple[str, float]]:
@@ -178,7 +193,7 @@ def _adherence(stated: pd.Series, frames: pd.DataFrame) -> list[tuple[str, float
     return []
 
 
-def _adherence_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
+def _adherence_rows(data: StudyData, episodes: pd.DataFrame) -> list[MetricRow]:
     return [
         (participant, condition, metric, value)
         for (participant, condition), stated, group in _with_stated_preferences(data, episodes, "ego_frames")
@@ -220,17 +235,27 @@ def stated_task(stated: pd.Series, prior: TaskPrior) -> DrivingTask | None:
 def reward_features(steps: pd.DataFrame) -> list[RewardFeatures]:
     """The env's reward features of ``step_features`` rows, in row order (an empty gap: no car ahead, infinite)."""
     gaps = pd.to_numeric(steps["gap_m"], errors="coerce").fillna(np.inf).to_numpy(dtype=float)
+    columns = zip(
+        steps["collision"].to_numpy(dtype=float),
+        steps["lane"].to_numpy(dtype=int),
+        steps["forward_speed_m_s"].to_numpy(dtype=float),
+        gaps,
+        steps["lane_change"].to_numpy(dtype=float),
+        steps["acceleration_change"].to_numpy(dtype=float),
+        steps["on_road"].to_numpy(dtype=float),
+        strict=True,
+    )
     return [
         RewardFeatures(
-            collision=float(row.collision),
-            lane=int(row.lane),
-            forward_speed=float(row.forward_speed_m_s),
+            collision=float(collision),
+            lane=int(lane),
+            forward_speed=float(forward_speed),
             gap=float(gap),
-            lane_change=float(row.lane_change),
-            acceleration_change=float(row.acceleration_change),
-            on_road=float(row.on_road),
+            lane_change=float(lane_change),
+            acceleration_change=float(acceleration_change),
+            on_road=float(on_road),
         )
-        for row, gap in zip(steps.itertuples(index=False), gaps, strict=True)
+        for collision, lane, forward_speed, gap, lane_change, acceleration_change, on_road in columns
     ]
 
 
@@ -240,8 +265,8 @@ def episode_return(steps: pd.DataFrame, task: DrivingTask) -> float:
     return float(sum(task_reward(features, task) for features in reward_features(ordered)))
 
 
-def _return_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str, str, float]]:
-    rows = []
+def _return_rows(data: StudyData, episodes: pd.DataFrame) -> list[MetricRow]:
+    rows: list[MetricRow] = []
     prior = study_prior(data)
     for (participant, condition), stated, group in _with_stated_preferences(data, episodes, "step_features"):
         task = stated_task(stated, prior)
@@ -252,17 +277,21 @@ def _return_rows(data: StudyData, episodes: pd.DataFrame) -> list[tuple[str, str
     return rows
 
 
-def _likert_rows(data: StudyData) -> list[tuple[str, str, str, float]]:
+def _likert_rows(data: StudyData) -> list[MetricRow]:
     answers = data["survey_answers"]
     block = answers[(answers["survey"] == "block") & answers["item_id"].isin(LIKERT_ITEMS)]
     assignments = data["condition_assignments"][["participant_id", "block_index", "condition_id"]]
     merged = block.merge(assignments, on=["participant_id", "block_index"], how="inner")
     public = data["participants"].set_index("id")["public_id"]
     merged = merged.assign(participant=public.reindex(merged["participant_id"]).to_numpy())
-    return [
-        (row.participant, row.condition_id, row.item_id, float(row.value_number))
-        for row in merged.itertuples(index=False)
-    ]
+    columns = zip(
+        merged["participant"],
+        merged["condition_id"],
+        merged["item_id"],
+        merged["value_number"].to_numpy(dtype=float),
+        strict=True,
+    )
+    return [(participant, condition, str(item), float(value)) for participant, condition, item, value in columns]
 
 
 def episode_metrics(data: StudyData) -> pd.DataFrame:
@@ -277,12 +306,19 @@ def episode_metrics(data: StudyData) -> pd.DataFrame:
     """
     episodes = study_episodes(data)
     per_episode = _per_episode(data, episodes)
-    rows: list[tuple[int, str, float]] = []
-    for row in per_episode.itertuples(index=False):
+    rows: list[EpisodeMetricRow] = []
+    per_drive = zip(
+        per_episode["episode_id"],
+        per_episode["queries"].to_numpy(dtype=float),
+        per_episode["repetitive"].to_numpy(dtype=float),
+        per_episode["crashed"].to_numpy(dtype=float),
+        strict=True,
+    )
+    for episode_id, queries, repetitive, crashed in per_drive:
         rows += [
-            (row.episode_id, "queries", float(row.queries)),
-            (row.episode_id, "repetitive", float(row.repetitive)),
-            (row.episode_id, "crash_rate", float(row.crashed)),
+            (episode_id, "queries", float(queries)),
+            (episode_id, "repetitive", float(repetitive)),
+            (episode_id, "crash_rate", float(crashed)),
         ]
     by_episode = ("participant", "episode_id")
     for (_, episode_id), stated, frames in _with_stated_preferences(data, episodes, "ego_frames", by_episode):

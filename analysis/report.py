@@ -32,7 +32,7 @@ class Report:
 def condition_labels(data: StudyData) -> tuple[list[str], dict[str, str]]:
     """Conditions ordered Ours, Uncertainty, Random (then by id), labelled by method."""
     assignments = data["condition_assignments"][["condition_id", "method"]].drop_duplicates()
-    methods = dict(zip(assignments["condition_id"], assignments["method"], strict=True))
+    methods = {str(c): str(m) for c, m in zip(assignments["condition_id"], assignments["method"], strict=True)}
     rank = {m: k for k, m in enumerate(METHOD_ORDER)}
     order = sorted(methods, key=lambda c: (rank.get(methods[c], len(rank)), c))
     counts = pd.Series([methods[c] for c in order]).value_counts()

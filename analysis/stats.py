@@ -13,6 +13,7 @@ All functions return plain numbers or pandas DataFrames with documented columns.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Hashable
 from dataclasses import dataclass
 
 import numpy as np
@@ -112,8 +113,9 @@ def compare_conditions(table: pd.DataFrame, metric: str) -> pd.DataFrame:
 
 def best_up_to_significance(
     means: pd.Series, comparisons: pd.DataFrame, higher_is_better: bool, alpha: float = 0.05
-) -> set[str]:
-    """Conditions to mark best: the best mean, and every condition not significantly different from it.
+) -> set[Hashable]:
+    """Conditions (labels of ``means``' index) to mark best: the best mean, and every condition not
+    significantly different from it.
 
     Significance uses the Holm-adjusted p of the pair (``p_holm < alpha``), as Table I marks the best method
     per column "up to significance".

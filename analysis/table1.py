@@ -10,6 +10,7 @@ follows its columns.
 
 from __future__ import annotations
 
+from collections.abc import Hashable
 from dataclasses import dataclass
 
 import pandas as pd
@@ -88,16 +89,21 @@ def _present_columns(table: Table1) -> list[Column]:
     return [c for c in TABLE1_COLUMNS if c.metric in present]
 
 
+def _entries(table: Table1) -> dict[tuple[Hashable, Hashable], pd.Series]:
+    """The summary's row of every (condition, metric)."""
+    return {(row["condition"], row["metric"]): row for _, row in table.summary.iterrows()}
+
+
 def to_markdown(table: Table1, labels: dict[str, str] | None = None) -> str:
     """Markdown, bold for the best up to significance."""
     labels = labels or {}
     columns = _present_columns(table)
     lines = ["| Method | " + " | ".join(c.header for c in columns) + " |", "|---" * (len(columns) + 1) + "|"]
-    cells = table.summary.set_index(["condition", "metric"])
+    cells = _entries(table)
     for condition in table.conditions:
         row = [labels.get(condition, condition)]
         for column in columns:
-            entry = cells.loc[(condition, column.metric)]
+            entry = cells[(condition, column.metric)]
             text = _cell(entry, column.digits)
             row.append(f"**{text}**" if entry["best"] and text != "–" else text)
         lines.append("| " + " | ".join(row) + " |")
@@ -108,7 +114,7 @@ def to_latex(table: Table1, labels: dict[str, str] | None = None) -> str:
     """A booktabs tabular, ``\\textbf`` for the best up to significance."""
     labels = labels or {}
     columns = _present_columns(table)
-    cells = table.summary.set_index(["condition", "metric"])
+    cells = _entries(table)
     out = [
         "\\begin{tabular}{l" + "c" * len(columns) + "}",
         "\\toprule",
@@ -118,7 +124,7 @@ def to_latex(table: Table1, labels: dict[str, str] | None = None) -> str:
     for condition in table.conditions:
         row = [labels.get(condition, condition)]
         for column in columns:
-            entry = cells.loc[(condition, column.metric)]
+            entry = cells[(condition, column.metric)]
             text = _cell(entry, column.digits).replace("±", "$\\pm$").replace("–", "--")
             row.append(f"\\textbf{{{text}}}" if entry["best"] and not pd.isna(entry["mean"]) else text)
         out.append(" & ".join(row) + " \\\\")
