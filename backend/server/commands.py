@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import typer
 
@@ -120,7 +120,7 @@ def serve(protocol: Path | None, db: str | None, host: str | None, port: int | N
     from models.artifacts import ArtifactError
     from models.driving.artifact import read_manifest
 
-    overrides = {"protocol_path": protocol, "database_url": db, "host": host, "port": port}
+    overrides: dict[str, Any] = {"protocol_path": protocol, "database_url": db, "host": host, "port": port}
     try:
         settings = Settings(**{key: value for key, value in overrides.items() if value is not None})
         token, created = settings.ensure_admin_token()

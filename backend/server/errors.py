@@ -189,6 +189,7 @@ async def _http_error(request: Request, exc: StarletteHTTPException) -> JSONResp
 
 def install_error_handlers(app: FastAPI) -> None:
     """Map every error to its response in one place."""
-    app.add_exception_handler(ServerError, _server_error)  # type: ignore[arg-type]
-    app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
-    app.add_exception_handler(StarletteHTTPException, _http_error)  # type: ignore[arg-type]
+    # the decorator form: add_exception_handler types its handler for any Exception, not for the class it handles
+    app.exception_handler(ServerError)(_server_error)
+    app.exception_handler(RequestValidationError)(_validation_error)
+    app.exception_handler(StarletteHTTPException)(_http_error)

@@ -158,7 +158,8 @@ EXPORT_TABLES: dict[str, ExportTable] = {
     ]
 }
 
-ExportTableName = enum.StrEnum("ExportTableName", {name: name for name in EXPORT_TABLES})
+# mypy reads an enum's members only from a literal; these are EXPORT_TABLES' keys, built so that they cannot drift
+ExportTableName = enum.StrEnum("ExportTableName", {name: name for name in EXPORT_TABLES})  # type: ignore[misc]
 """Names of the exportable tables (a path parameter of the export route)."""
 
 

@@ -72,6 +72,7 @@ class _HeaderDeadlineProtocol(H11Protocol):
     header_timeout_s: float = 10.0
     _head_timer: asyncio.TimerHandle | None = None
 
+    # ignored override: uvicorn's H11Protocol narrows BaseProtocol's BaseTransport to Transport the same way
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         super().connection_made(transport)
         self._arm()

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import func, or_, select, update
+from sqlalchemy import CursorResult, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from backend.server.db.base import utcnow
@@ -44,7 +44,8 @@ def database_now(session: Session) -> datetime:
     before a claim that waited for a row lock.
     """
     if session.get_bind().dialect.name == "postgresql":
-        return session.scalar(select(func.clock_timestamp()))
+        now: datetime = session.execute(select(func.clock_timestamp())).scalar_one()
+        return now
     return utcnow()
 
 
@@ -74,6 +75,8 @@ def acquire(session: Session, episode_id: int, owner: str, lease_s: float) -> Cl
         .values(lease_owner=owner, lease_expires_at=expires, attempts=Episode.attempts + 1)
         .execution_options(synchronize_session=False)
     )
+    if not isinstance(result, CursorResult):  # what an UPDATE returns; Session.execute is typed for any statement
+        raise TypeError(f"an UPDATE returned {type(result).__name__}, not a CursorResult with a rowcount")
     if result.rowcount != 1:
         held_until = session.scalar(select(Episode.lease_expires_at).where(Episode.id == episode_id))
         wait = max(0.0, (held_until - now).total_seconds()) if held_until is not None else 0.0

@@ -137,6 +137,7 @@ class EpisodeRunner:
             self.service.running[episode_id] = self
         handle: SimHandle | None = None
         try:
+            pool, model_sha256, task_prior = self.service.started()
             spec, history, attempts = await asyncio.to_thread(
                 store.claim,
                 self.db,
@@ -144,12 +145,12 @@ class EpisodeRunner:
                 episode_id,
                 self.service.owner,
                 self.settings.episode_lease_s,
-                self.service.model_sha256,
+                model_sha256,
                 self.settings.fast_road,
-                task_prior=self.service.task_prior,
+                task_prior=task_prior,
             )
             try:
-                handle, resume = await self.service.pool.open(spec, history)
+                handle, resume = await pool.open(spec, history)
                 await asyncio.to_thread(
                     store.store_frames, self.db, episode_id, self.service.owner, resume.rows, resume.features
                 )
@@ -164,8 +165,9 @@ class EpisodeRunner:
                     task.cancel()
                 await asyncio.gather(*self._tasks, return_exceptions=True)
                 for task in finished:
-                    if not task.cancelled() and task.exception() is not None:
-                        raise task.exception()
+                    error = None if task.cancelled() else task.exception()
+                    if error is not None:
+                        raise error
             finally:
                 if handle is not None:
                     await handle.close()
@@ -291,6 +293,8 @@ class EpisodeRunner:
         episode_id = self.access.episode_id
         owner = self.service.owner
         await asyncio.to_thread(store.open_query, self.db, episode_id, owner, decision_id, decision, utcnow())
+        if decision.left_action is None or decision.right_action is None:
+            raise RuntimeError("a query decision comes with its two options")
         sides = {"left": decision.left_action, "right": decision.right_action}
         options = {
             side: QueryOption(
@@ -395,12 +399,12 @@ class EpisodeRunner:
             return
         step, sub = parse_query_id(message.query_id)
         async with self._query_lock:
-            current = self._query
+            current, waiting = self._query, self._answer
             is_open = (
                 current is not None
                 and (current.step, current.sub) == (step, sub)
-                and self._answer is not None
-                and not self._answer.done()
+                and waiting is not None
+                and not waiting.done()
             )
             try:
                 chosen, duplicate = await asyncio.to_thread(
@@ -413,7 +417,7 @@ class EpisodeRunner:
                     message.side,
                     message.answered_at_ms - message.shown_at_ms,
                     message.answer_id or message.query_id,
-                    current.belief_after if is_open else None,
+                    current.belief_after if is_open and current is not None else None,
                     utcnow(),
                 )
             except LeaseLostError:
@@ -422,8 +426,8 @@ class EpisodeRunner:
                 await self._refuse(exc)
                 return
             await self.conn.send(AnswerAckMessage(query_id=message.query_id, side=message.side, duplicate=duplicate))
-            if is_open and not duplicate:
-                self._answer.set_result(chosen)
+            if is_open and waiting is not None and not duplicate:
+                waiting.set_result(chosen)
 
     async def _refuse(self, error: ServerError) -> None:
         await self.conn.send(ErrorMessage(status=error.status_code, error=error.code, detail=error.detail))

@@ -41,6 +41,12 @@ class EpisodeService:
         self.pool = WorkerPool(self.settings.model_dir, self.settings.episode_workers)
         self.pool.start()
 
+    def started(self) -> tuple[WorkerPool, str, str]:
+        """The workers, the model's sha256 and its task prior, once :meth:`start` has run."""
+        if self.pool is None or self.model_sha256 is None or self.task_prior is None:
+            raise RuntimeError("the episode service has not started")
+        return self.pool, self.model_sha256, self.task_prior
+
     def stop(self) -> None:
         if self.pool is not None:
             self.pool.stop()

@@ -10,6 +10,7 @@ every recomputed decision against the stored one.
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 
@@ -75,12 +76,12 @@ class EpisodeSim:
             conditioned=True,
         )
         library = hypothesis_library(network, prior, spec.hypotheses_seed, spec.hypotheses_count)
-        prior = np.asarray(spec.initial_belief, dtype=float) if spec.initial_belief is not None else None
+        initial_belief = np.asarray(spec.initial_belief, dtype=float) if spec.initial_belief is not None else None
         self.agent = OnlineAgent(
             library,
             make_discrete_strategy(spec.method, spec.parameter),
             spec.beta,
-            prior=prior,
+            prior=initial_belief,
             repeat_rule=RepeatRule(spec.repeat_rule),
         )
         self.encoder = FrameEncoder()
@@ -120,12 +121,13 @@ class EpisodeSim:
             self._open = None
             return self._out(decision, belief_before)
         self._open = decision
-        a, b = (int(x) for x in decision.pair)
+        a, b = (int(x) for x in decision.query_pair)
         left, right = (a, b) if self._rng(_SIDE_STREAM).random() < 0.5 else (b, a)
         belief_after = {}
         for chosen in (0, 1):
             belief = copy.deepcopy(self.agent.belief)
-            belief.update(decision.option_q[:, chosen], decision.option_q[:, 1 - chosen], self.agent.beta)
+            option_q = decision.query_option_q
+            belief.update(option_q[:, chosen], option_q[:, 1 - chosen], self.agent.beta)
             belief_after[(a, b)[chosen]] = belief.posterior().tolist()
         clips: dict[int, list[bytes]] = {}
         outcomes: dict[int, OptionOutcome] = {}
@@ -136,9 +138,8 @@ class EpisodeSim:
                 outcomes[action] = OptionOutcome(lane=last.lane, speed_m_s=last.speed, crashed=preview.crashed)
                 if self.spec.render:
                     clips[action] = self.encoder.encode_all(preview.frames)
-        return self._out(
-            decision,
-            belief_before,
+        return dataclasses.replace(
+            self._out(decision, belief_before),
             left_action=left,
             right_action=right,
             belief_after=belief_after,
@@ -146,28 +147,31 @@ class EpisodeSim:
             outcomes=outcomes,
         )
 
-    def _out(self, decision: Decision, belief_before: list[float], **query: object) -> DecisionOut:
-        pair = tuple(int(x) for x in decision.pair) if decision.pair is not None else None
+    def _out(self, decision: Decision, belief_before: list[float]) -> DecisionOut:
+        """The decision as the runner and the store take it (a query's options and previews added after)."""
+        pair = None
+        if decision.pair is not None:
+            first, second = decision.pair
+            pair = (int(first), int(second))
         return DecisionOut(
             self.step_index,
             self.sub_index,
             self.t_s,
             decision.kind.value,
             int(decision.action),
-            pair,  # type: ignore[arg-type]
+            pair,
             float(decision.value),
             np.asarray(decision.scores, dtype=float).tolist(),
             belief_before,
             self.ego,
-            **query,  # type: ignore[arg-type]
         )
 
     def answer(self, chosen_action: int) -> None:
         """The person preferred ``chosen_action`` in the open query: Bayes update (Eq. 2), same state."""
         decision = self._open
-        if decision is None or chosen_action not in decision.pair:
+        if decision is None or chosen_action not in decision.query_pair:
             raise RuntimeError(f"no open query with action {chosen_action}")
-        self.agent.learn(decision, 0 if chosen_action == decision.pair[0] else 1)
+        self.agent.learn(decision, 0 if chosen_action == decision.query_pair[0] else 1)
         self._open = None
         self.sub_index += 1
 

@@ -88,6 +88,13 @@ class DecisionOut:
     outcomes: dict[int, OptionOutcome] = field(default_factory=dict)
     """For a query: where each option's preview rollout ends, keyed by action (also without rendering)."""
 
+    @property
+    def query_pair(self) -> tuple[int, int]:
+        """The two actions asked; a decision that acts has none (ValueError)."""
+        if self.pair is None:
+            raise ValueError(f"decision {self.step}.{self.sub} acts and asks no pair")
+        return self.pair
+
 
 @dataclass(frozen=True)
 class FrameRow:

@@ -125,6 +125,8 @@ def claim(
             raise ConflictError(
                 "this drive was started with another driving model and cannot be continued", code="model_changed"
             )
+        if episode.hypotheses_seed is None or episode.hypotheses_count is None:
+            raise RuntimeError(f"episode {episode.id} has a model but no hypothesis library")
         episode.status = EpisodeStatus.RUNNING
         condition = _condition(protocol, episode)
         spec = EpisodeSpec(
@@ -180,14 +182,13 @@ def _history(session: Session, episode_id: int) -> list[StoredDecision]:
     ).all()
     history = []
     for decision, query in rows:
-        pair = (decision.query_a, decision.query_b) if decision.kind is DecisionKind.QUERY else None
         history.append(
             StoredDecision(
                 decision.step_index,
                 decision.sub_index,
                 decision.kind.value,
                 decision.action,
-                pair,
+                _stored_pair(decision),
                 query.chosen_action if query is not None else None,
                 query is not None and query.status is QueryStatus.TIMED_OUT,
             )
@@ -214,6 +215,15 @@ def store_decision(db: Database, episode_id: int, owner: str, out: DecisionOut, 
         return _decision(session, episode_id, out, now)
 
 
+def _stored_pair(decision: Decision) -> tuple[int, int] | None:
+    """The pair a stored query decision asked (None for an act decision)."""
+    if decision.kind is not DecisionKind.QUERY:
+        return None
+    if decision.query_a is None or decision.query_b is None:
+        raise RuntimeError(f"query decision {decision.id} is stored without its pair")
+    return decision.query_a, decision.query_b
+
+
 def _decision(session: Session, episode_id: int, out: DecisionOut, now: datetime) -> int:
     existing = session.scalars(
         select(Decision).where(
@@ -232,8 +242,8 @@ def _decision(session: Session, episode_id: int, out: DecisionOut, now: datetime
         t_s=out.t_s,
         kind=DecisionKind(out.kind),
         action=None if query else out.action,
-        query_a=out.pair[0] if query else None,
-        query_b=out.pair[1] if query else None,
+        query_a=out.query_pair[0] if query else None,
+        query_b=out.query_pair[1] if query else None,
         value=out.value,
         scores=out.scores,
         belief_before=out.belief_before,
@@ -254,8 +264,8 @@ def open_query(db: Database, episode_id: int, owner: str, decision_id: int, out:
             Query(
                 episode_id=episode_id,
                 decision_id=decision_id,
-                action_a=out.pair[0],
-                action_b=out.pair[1],
+                action_a=out.query_pair[0],
+                action_b=out.query_pair[1],
                 left_action=out.left_action,
                 right_action=out.right_action,
                 status=QueryStatus.OPEN,

@@ -28,6 +28,8 @@ def _mapping_value(node: yaml.Node, key: str) -> yaml.Node:
 def set_condition_parameter(text: str, condition_index: int, key: str, value: float) -> str:
     """The protocol text with ``conditions[condition_index].<key>`` set to ``value``; validated."""
     root = yaml.compose(text)
+    if root is None:
+        raise ProtocolEditError("the protocol is empty")
     conditions = _mapping_value(root, "conditions")
     if not isinstance(conditions, yaml.SequenceNode) or not 0 <= condition_index < len(conditions.value):
         raise ProtocolEditError(f"no condition number {condition_index}")

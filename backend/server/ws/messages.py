@@ -17,13 +17,13 @@ import json
 import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Final, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
 
 from backend.server.schemas import ClientEventKind, DetailKey, DetailValue
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION: Final = 2
 SCHEMA_PATH = Path(__file__).resolve().parent / "stream.schema.json"
 
 ActionName = Literal["lane_left", "idle", "lane_right", "faster", "slower"]
