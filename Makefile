@@ -70,6 +70,7 @@ bench: setup
 lint: setup $(NODE_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 	cd frontend && npm run lint
 
 format: setup
@@ -77,7 +78,7 @@ format: setup
 	$(VENV)/bin/ruff check --fix .
 
 clean:
-	rm -rf $(VENV) var .pytest_cache .ruff_cache frontend/dist frontend/node_modules
+	rm -rf $(VENV) var .pytest_cache .ruff_cache .mypy_cache frontend/dist frontend/node_modules
 
 # The container image built and run (tests/deploy/test_image.py): a Docker engine of its own unless one
 # answers (deploy/image/engine.sh, stopped again afterwards), base images from Debian packages
