@@ -28,6 +28,8 @@ from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
+from backend.server.ws.messages import CloseCode
+
 
 class ServerError(Exception):
     """Base of the server's errors; ``code`` is a stable machine-readable name of the problem."""
@@ -50,9 +52,10 @@ class ServerError(Exception):
         self.headers = dict(headers or {})
 
     @property
-    def close_code(self) -> int:
-        """The WebSocket close code for this error (private-use range 4000-4999)."""
-        return 4000 + self.status_code
+    def close_code(self) -> CloseCode:
+        """The WebSocket close code for this error (private-use range 4000-4999; ValueError for a status
+        without one, which a test rules out)."""
+        return CloseCode(4000 + self.status_code)
 
 
 class BadRequestError(ServerError):

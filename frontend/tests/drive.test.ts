@@ -93,6 +93,9 @@ describe("messages", () => {
     expect(closeAction(4409, "episode_ended: this drive is over (completed)")).toBe("ended_elsewhere");
     expect(closeAction(4401, "unknown_token: unknown or replaced participant token")).toBe("session_lost");
     expect(closeAction(4404, "episode_not_found: no such episode")).toBe("fatal");
+    expect(closeAction(4409, "model_changed: this drive was started with another driving model")).toBe("fatal");
+    expect(closeAction(4408, "auth_timeout: send {'type': 'auth', 'token': ...} first")).toBe("fatal");
+    expect(closeAction(1000, "constructor: not a reason of the table")).toBe("reconnect");
   });
 });
 

@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session
 from backend.server.db.base import utcnow
 from backend.server.db.models import Episode, EpisodeLeaseEvent, LeaseEventKind
 from backend.server.errors import ConflictError
+from backend.server.ws.messages import CloseReason
 
 
 class LeaseLostError(ConflictError):
@@ -34,7 +35,7 @@ class LeaseLostError(ConflictError):
     """
 
     def __init__(self, detail: str = "another server runs this drive now; reconnect") -> None:
-        super().__init__(detail, code="episode_busy")
+        super().__init__(detail, code=CloseReason.EPISODE_BUSY)
 
 
 def database_now(session: Session) -> datetime:
@@ -80,7 +81,9 @@ def acquire(session: Session, episode_id: int, owner: str, lease_s: float) -> Cl
     if result.rowcount != 1:
         held_until = session.scalar(select(Episode.lease_expires_at).where(Episode.id == episode_id))
         wait = max(0.0, (held_until - now).total_seconds()) if held_until is not None else 0.0
-        raise ConflictError(f"the drive is open in another connection; retry in {wait:.0f} s", code="episode_busy")
+        raise ConflictError(
+            f"the drive is open in another connection; retry in {wait:.0f} s", code=CloseReason.EPISODE_BUSY
+        )
     episode = session.scalars(select(Episode).where(Episode.id == episode_id).execution_options(populate_existing=True))
     row = episode.one()
     _record(session, row.id, owner, row.attempts, LeaseEventKind.CLAIM, now, expires)

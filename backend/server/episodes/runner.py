@@ -43,6 +43,8 @@ from backend.server.ws.messages import (
     AnswerMessage,
     AuthMessage,
     ClientMessage,
+    CloseCode,
+    CloseReason,
     EpisodeEndMessage,
     EpisodeSummary,
     ErrorMessage,
@@ -56,6 +58,7 @@ from backend.server.ws.messages import (
     QueryOption,
     QueryTimeoutMessage,
     StartMessage,
+    close_reason,
     parse_query_id,
     query_id,
 )
@@ -98,7 +101,8 @@ class Connection:
             where = ".".join(str(part) for part in first["loc"])
             raise InvalidInputError(f"invalid message: {where}: {first['msg']}", code="invalid_message") from exc
 
-    async def close(self, code: int, reason: str) -> None:
+    async def close(self, code: CloseCode, reason: str) -> None:
+        """Close with ``code`` and a reason text from :func:`~backend.server.ws.messages.close_reason`."""
         if self.websocket.client_state is WebSocketState.CONNECTED:
             with contextlib.suppress(RuntimeError, OSError):
                 await self.websocket.close(code, reason.encode()[:120].decode(errors="ignore"))
@@ -133,7 +137,10 @@ class EpisodeRunner:
         async with self.service.lock:
             previous = self.service.running.get(episode_id)
             if previous is not None:
-                await previous.stop(4409, "episode_taken_over: the drive was opened in another window")
+                await previous.stop(
+                    CloseCode.CONFLICT,
+                    close_reason(CloseReason.EPISODE_TAKEN_OVER, "the drive was opened in another window"),
+                )
             self.service.running[episode_id] = self
         handle: SimHandle | None = None
         try:
@@ -177,7 +184,7 @@ class EpisodeRunner:
                 del self.service.running[episode_id]
             self.done.set()
 
-    async def stop(self, code: int, reason: str) -> None:
+    async def stop(self, code: CloseCode, reason: str) -> None:
         """End this connection (another one takes the episode over) and wait until its lease is released."""
         await self.conn.close(code, reason)
         for task in self._tasks:
@@ -217,7 +224,7 @@ class EpisodeRunner:
             lease_s = self.settings.episode_lease_s
             held = await asyncio.to_thread(store.renew, self.db, self.access.episode_id, self.service.owner, lease_s)
             if not held and not self._ending:  # finishing the episode clears the lease itself
-                raise ConflictError("another connection runs this drive now", code="episode_busy")
+                raise ConflictError("another connection runs this drive now", code=CloseReason.EPISODE_BUSY)
 
     # -- the drive ------------------------------------------------------------------------------------------
 
@@ -362,7 +369,7 @@ class EpisodeRunner:
                 next_page_id=next_page,
             )
         )
-        await self.conn.close(1000, "episode_end")
+        await self.conn.close(CloseCode.EPISODE_END, close_reason(CloseReason.EPISODE_END))
 
     # -- client messages ------------------------------------------------------------------------------------
 

@@ -43,7 +43,7 @@ from backend.server.services.episodes import finish_episode, participant_episode
 from backend.server.services.events import check_event_quota
 from backend.server.services.studies import ProtocolCache
 from backend.server.tokens import digest
-from backend.server.ws.messages import EventMessage
+from backend.server.ws.messages import CloseReason, EventMessage
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,8 @@ def claim(
             episode.started_at = now
         elif episode.model_sha256 != model_sha256:
             raise ConflictError(
-                "this drive was started with another driving model and cannot be continued", code="model_changed"
+                "this drive was started with another driving model and cannot be continued",
+                code=CloseReason.MODEL_CHANGED,
             )
         if episode.hypotheses_seed is None or episode.hypotheses_count is None:
             raise RuntimeError(f"episode {episode.id} has a model but no hypothesis library")

@@ -56,6 +56,48 @@ def parse_query_id(value: str) -> tuple[int, int]:
     return int(step), int(sub)
 
 
+# ---- closing ----------------------------------------------------------------------------------------------
+
+
+class CloseCode(enum.IntEnum):
+    """Every code the server closes the stream with: WebSocket's own, and ``4000 + status`` for a refusal
+    (:attr:`backend.server.errors.ServerError.close_code`)."""
+
+    EPISODE_END = 1000
+    SIMULATION_FAILED = 1011
+    TRY_AGAIN = 1013
+    BAD_REQUEST = 4400
+    UNAUTHENTICATED = 4401
+    NOT_FOUND = 4404
+    AUTH_TIMEOUT = 4408
+    CONFLICT = 4409
+    PAYLOAD_TOO_LARGE = 4413
+    INVALID_INPUT = 4422
+    RATE_LIMITED = 4429
+    SERVER_ERROR = 4500
+
+
+class CloseReason(enum.StrEnum):
+    """The reasons the browser tells closes apart by: a close reason is ``"<reason>: <detail>"``.
+
+    A refusal's reason is its error code (any other one only says what its close code says); these are the
+    ones the server names itself or that change what the browser does under the same code.
+    """
+
+    EPISODE_END = "episode_end"
+    EPISODE_TAKEN_OVER = "episode_taken_over"
+    EPISODE_BUSY = "episode_busy"
+    MODEL_CHANGED = "model_changed"
+    UNAVAILABLE = "unavailable"
+    AUTH_TIMEOUT = "auth_timeout"
+    SIMULATION_FAILED = "simulation_failed"
+
+
+def close_reason(reason: CloseReason | str, detail: str = "") -> str:
+    """The close reason text: the machine-readable reason, then what a person reads."""
+    return f"{reason}: {detail}" if detail else str(reason)
+
+
 # ---- client -> server -------------------------------------------------------------------------------------
 
 
@@ -291,6 +333,8 @@ def stream_json_schema() -> dict:
         "then one image of the type named in hello.frame.mime_type."
     )
     schema["x-frame-kinds"] = {kind.name.lower(): int(kind) for kind in FrameKind}
+    for closing in (CloseCode, CloseReason):
+        schema["$defs"][closing.__name__] = TypeAdapter(closing).json_schema()
     return schema
 
 

@@ -20,15 +20,12 @@ from backend.server.episodes.workers import WorkerError
 from backend.server.errors import AuthenticationError, NotFoundError, ServerError
 from backend.server.ratelimit import client_address
 from backend.server.state import ServerState
-from backend.server.ws.messages import AuthMessage
+from backend.server.ws.messages import AuthMessage, CloseCode, CloseReason, close_reason
 
 router = APIRouter()
 logger = logging.getLogger("interject.episodes")
 
 _EPISODE_ID = re.compile(r"^[0-9a-f]{24}$")
-CLOSE_TRY_AGAIN = 1013
-CLOSE_INTERNAL = 1011
-CLOSE_AUTH_TIMEOUT = 4408
 
 
 @router.websocket("/api/v1/participant/episodes/{episode_id}/stream")
@@ -40,14 +37,17 @@ async def episode_stream(websocket: WebSocket, episode_id: str) -> None:
     conn = Connection(websocket, state.settings.ws_max_message_bytes)
     try:
         if service is None or service.pool is None:
-            await conn.close(CLOSE_TRY_AGAIN, "unavailable: the simulation workers are not running")
+            await conn.close(
+                CloseCode.TRY_AGAIN, close_reason(CloseReason.UNAVAILABLE, "the simulation workers are not running")
+            )
             return
         if not _EPISODE_ID.match(episode_id):
             raise NotFoundError("no such episode for this participant", code="episode_not_found")
         try:
             first = await asyncio.wait_for(conn.receive(), state.settings.ws_auth_timeout_s)
         except TimeoutError:
-            await conn.close(CLOSE_AUTH_TIMEOUT, "auth_timeout: send {'type': 'auth', 'token': ...} first")
+            detail = "send {'type': 'auth', 'token': ...} first"
+            await conn.close(CloseCode.AUTH_TIMEOUT, close_reason(CloseReason.AUTH_TIMEOUT, detail))
             return
         if not isinstance(first, AuthMessage):
             raise AuthenticationError("the first message must be {'type': 'auth', 'token': ...}", code="missing_token")
@@ -62,7 +62,9 @@ async def episode_stream(websocket: WebSocket, episode_id: str) -> None:
     except WebSocketDisconnect:
         return
     except ServerError as exc:
-        await conn.close(exc.close_code, f"{exc.code}: {exc.detail}")
+        await conn.close(exc.close_code, close_reason(exc.code, exc.detail))
     except WorkerError as exc:
         logger.warning("episode %s: %s", episode_id, exc)
-        await conn.close(CLOSE_INTERNAL, "simulation_failed: reconnect to resume the drive")
+        await conn.close(
+            CloseCode.SIMULATION_FAILED, close_reason(CloseReason.SIMULATION_FAILED, "reconnect to resume the drive")
+        )

@@ -123,6 +123,22 @@ export interface components {
             type: "auth";
         };
         /**
+         * CloseCode
+         * @description Every code the server closes the stream with: WebSocket's own, and ``4000 + status`` for a refusal
+         *     (:attr:`backend.server.errors.ServerError.close_code`).
+         * @enum {integer}
+         */
+        CloseCode: 1000 | 1011 | 1013 | 4400 | 4401 | 4404 | 4408 | 4409 | 4413 | 4422 | 4429 | 4500;
+        /**
+         * CloseReason
+         * @description The reasons the browser tells closes apart by: a close reason is ``"<reason>: <detail>"``.
+         *
+         *     A refusal's reason is its error code (any other one only says what its close code says); these are the
+         *     ones the server names itself or that change what the browser does under the same code.
+         * @enum {string}
+         */
+        CloseReason: "episode_end" | "episode_taken_over" | "episode_busy" | "model_changed" | "unavailable" | "auth_timeout" | "simulation_failed";
+        /**
          * EpisodeEndMessage
          * @description The drive is over; the server closes the socket (1000) after this.
          */

@@ -114,16 +114,42 @@ export function streamUrl(origin: string, episodeId: string): string {
 
 /** How a close code is handled: reconnect, stop with a message, or the drive is over elsewhere. */
 export type CloseAction = "done" | "reconnect" | "ended_elsewhere" | "taken_over" | "session_lost" | "fatal";
+/** The server's close codes and the reasons it tells closes apart by (the schema's CloseCode, CloseReason). */
+export type CloseCode = Schemas["CloseCode"];
+export type CloseReason = Schemas["CloseReason"];
+
+/**
+ * What the browser does on each close reason (the text before ": " in a close reason). A Record over the
+ * generated type: tsc fails when the server adds a reason this table lacks, or when it names one the server
+ * does not know; tests/server/ws/test_close_contract.py reads the same keys from the Python side.
+ */
+export const REASON_ACTIONS: Record<CloseReason, CloseAction> = {
+  episode_end: "done",
+  episode_taken_over: "taken_over",
+  episode_busy: "reconnect", // another connection's lease runs out soon
+  model_changed: "fatal",
+  unavailable: "reconnect",
+  auth_timeout: "fatal",
+  simulation_failed: "reconnect",
+};
+
+/** What it does on a close code whose reason is none of those (a refusal's own error code). */
+export const CODE_ACTIONS: Partial<Record<CloseCode, CloseAction>> = {
+  4400: "fatal",
+  4401: "session_lost",
+  4404: "fatal",
+  4408: "fatal",
+  4409: "ended_elsewhere", // the drive is over, or the study moved past its page
+  4413: "fatal",
+  4422: "fatal",
+};
+
+function isCloseReason(text: string): text is CloseReason {
+  return Object.hasOwn(REASON_ACTIONS, text);
+}
 
 export function closeAction(code: number, reason: string): CloseAction {
-  if (code === 1000 && reason.startsWith("episode_end")) return "done";
-  if (code === 4401) return "session_lost";
-  if (code === 4409) {
-    if (reason.startsWith("episode_taken_over")) return "taken_over";
-    if (reason.startsWith("episode_busy")) return "reconnect"; // another connection's lease runs out soon
-    if (reason.startsWith("model_changed")) return "fatal";
-    return "ended_elsewhere"; // the drive is over, or the study moved past its page
-  }
-  if (code === 4404 || code === 4400 || code === 4413 || code === 4422 || code === 4408) return "fatal";
-  return "reconnect"; // 1006 (lost), 1011 (simulation failed), 1012/1013 (restart, try again), ...
+  const prefix = reason.split(":", 1)[0] ?? "";
+  if (isCloseReason(prefix)) return REASON_ACTIONS[prefix];
+  return CODE_ACTIONS[code as CloseCode] ?? "reconnect"; // 1006 (lost), 1011, 1012/1013 (restart, try again), ...
 }
