@@ -45,7 +45,6 @@ from backend.envs.tasks import DrivingTask, StatedPreferences, TaskPrior, task_f
 #: the prior of every network shipped before episodes recorded theirs (database revision 0006)
 PRIOR_BEFORE_RECORDING = "v1"
 LIKERT_ITEMS = ("important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well")
-METRIC_COLUMNS = ("participant", "condition", "metric", "value", "synthetic", "protocol_sha256")
 # (participant, condition, metric, value) and (episode id, metric, value): ids as the tables hold them
 MetricRow = tuple[Hashable, Hashable, str, float]
 EpisodeMetricRow = tuple[Hashable, str, float]

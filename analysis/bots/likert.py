@@ -39,7 +39,6 @@ from analysis.bots.persona import Persona
 NOISE_SD = 0.75
 QUESTIONS_PER_MINUTE_CAP = 12.0
 PRIORITY_SHARE = 0.75
-KNOWN_ITEMS = ("important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well")
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,6 @@ from backend.envs.lanegraphics import stock_lane_graphics
 
 SEEDS = (0, 1, 2)
 STEPS_PER_SEED = 8
-PREVIEWS_PER_SEED = 3
 
 
 def _actions(seed: int, n: int) -> list[int]:

@@ -85,7 +85,6 @@ PAPER_CONFIG: dict[str, Any] = {
     "duration": 40,  # [s]
     "simulation_frequency": 15,  # [Hz]
     "policy_frequency": 1,  # [Hz]
-    "collision_reward": COLLISION_WEIGHT,
     "normalize_reward": True,
     "offroad_terminal": False,
     "task_prior": DEFAULT_PRIOR.name,  # ours: the prior tasks are drawn from and encoded with (tasks.PRIORS)

@@ -17,13 +17,13 @@ import pytest
 from playwright.sync_api import Browser, Page, expect
 from sqlalchemy import select
 
+from analysis.metrics import LIKERT_ITEMS
 from backend.server.db.models import Episode, Participant, Query, QueryStatus, SurveyAnswer
 from tests.e2e.conftest import ADMIN_TOKEN, VIEWPORT, LiveServer
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 PROLIFIC = "PROLIFIC_PID=e2e-participant-1&STUDY_ID=interject-demo&SESSION_ID=e2e-session-1"
-LIKERT_ITEMS = ["important_points", "reasonable_options", "intelligent_questions", "adapted_well", "drove_well"]
 
 
 def _heading(page: Page, text: str | re.Pattern[str]) -> None:

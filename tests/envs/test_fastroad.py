@@ -60,8 +60,7 @@ def test_fast_road_equals_stock_over_100_episodes(seed: int) -> None:
 
 
 def test_stock_path_is_highway_envs_own_highway() -> None:
-    config = {key: value for key, value in PAPER_CONFIG.items() if key not in ("collision_reward",)}
-    reference = gym.make("highway-v0", config=config).unwrapped
+    reference = gym.make("highway-v0", config=dict(PAPER_CONFIG)).unwrapped
     ours = InterjectHighwayEnv(fast=False)
     reference.reset(seed=4)
     ours.reset(seed=4)

@@ -267,7 +267,6 @@ ServerMessage = Annotated[
     | ErrorMessage,
     Field(discriminator="type"),
 ]
-SERVER_MESSAGE = TypeAdapter(ServerMessage)
 
 
 # ---- binary frames ----------------------------------------------------------------------------------------
