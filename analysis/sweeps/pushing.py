@@ -17,19 +17,17 @@ end).
 from __future__ import annotations
 
 import csv
-import multiprocessing
-import os
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from analysis.compare import KNOWN_TASK, NEVER_ASK, episodes_path, reference_jobs, write_episodes
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
-from backend.agent import OnlineAgent
-from backend.compute import use_one_thread
+from analysis.sweeps.streams import episode_streams
+from backend.agent import ContinuousAgent
+from backend.compute import run_jobs, use_one_thread
 from backend.envs.pushing import PlanarPushEnv, goal_reached, sample_goals
 from backend.querying import (
     BoltzmannHuman,
@@ -105,14 +103,11 @@ def library_goals(config: PushingSweepConfig) -> np.ndarray:
     return sample_goals(np.random.default_rng(config.library_seed), config.n_hypotheses)
 
 
-def episode_streams(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator, np.random.Generator]:
-    """Independent (goal and start, expert, strategy) generators of one evaluation episode."""
-    streams = np.random.SeedSequence([seed, episode]).spawn(3)
-    return tuple(np.random.default_rng(s) for s in streams)  # type: ignore[return-value]
-
-
 def run_pushing_episode(
-    config: PushingSweepConfig, network: GoalConditionedActorCritic, agent: OnlineAgent | None, episode: int
+    config: PushingSweepConfig,
+    network: GoalConditionedActorCritic,
+    agent: ContinuousAgent[dict[str, np.ndarray]] | None,
+    episode: int,
 ) -> PushingEpisode:
     """One episode: the expert knows the true goal; the agent asks and acts for the env's horizon.
 
@@ -123,7 +118,7 @@ def run_pushing_episode(
     true_goal = sample_goals(task_rng, 1)[0]
     if agent is None:
         strategy = make_continuous_strategy(*NEVER_ASK, config.n_pairs)
-        agent = OnlineAgent(GoalLibrary(network, true_goal[None, :]), strategy, config.beta, n_hypotheses=1)
+        agent = ContinuousAgent(GoalLibrary(network, true_goal[None, :]), strategy, config.beta, n_hypotheses=1)
     env = PlanarPushEnv()
     obs, _ = env.reset(seed=int(task_rng.integers(2**31)), options={"goal": true_goal})
     start_distance = float(np.linalg.norm(env.block - env.goal))
@@ -134,7 +129,7 @@ def run_pushing_episode(
         agent.observe(obs)
         decision = agent.decide(strategy_rng)
         while decision.is_query:
-            q_true = expert_library.q(obs, np.stack(decision.pair))[0]
+            q_true = expert_library.q(obs, np.stack(decision.query_pair))[0]
             chosen = 0 if expert.prefers_first(q_true[0], q_true[1], expert_rng) else 1
             agent.learn(decision, chosen)
             decision = agent.decide(strategy_rng)
@@ -159,7 +154,7 @@ def run_pushing_point(config: PushingSweepConfig, method: str, param: float) -> 
     goals = library_goals(config)
     agent = None
     if method != KNOWN_TASK[0]:
-        agent = OnlineAgent(
+        agent = ContinuousAgent(
             GoalLibrary(network, goals),
             make_continuous_strategy(method, param, config.n_pairs),
             config.beta,
@@ -181,11 +176,7 @@ def _run_star(job: tuple[PushingSweepConfig, str, float]) -> PushingPoint:
 
 def run_pushing_points(jobs: list[tuple[PushingSweepConfig, str, float]], workers: int = 0) -> list[PushingPoint]:
     """Run points in worker processes (``workers=0``: one per core), in job order, with a progress bar."""
-    workers = workers or os.cpu_count() or 1
-    if workers == 1:
-        return [_run_star(job) for job in tqdm(jobs, desc="pushing sweep", unit="point")]
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        return list(tqdm(pool.imap(_run_star, jobs), total=len(jobs), desc="pushing sweep", unit="point"))
+    return run_jobs(_run_star, jobs, workers, desc="pushing sweep")
 
 
 def write_pushing_csv(points: list[PushingPoint], out: Path) -> None:

@@ -43,6 +43,8 @@ from backend.server.ws.messages import (
     AnswerMessage,
     AuthMessage,
     ClientMessage,
+    CloseCode,
+    CloseReason,
     EpisodeEndMessage,
     EpisodeSummary,
     ErrorMessage,
@@ -56,6 +58,7 @@ from backend.server.ws.messages import (
     QueryOption,
     QueryTimeoutMessage,
     StartMessage,
+    close_reason,
     parse_query_id,
     query_id,
 )
@@ -98,7 +101,8 @@ class Connection:
             where = ".".join(str(part) for part in first["loc"])
             raise InvalidInputError(f"invalid message: {where}: {first['msg']}", code="invalid_message") from exc
 
-    async def close(self, code: int, reason: str) -> None:
+    async def close(self, code: CloseCode, reason: str) -> None:
+        """Close with ``code`` and a reason text from :func:`~backend.server.ws.messages.close_reason`."""
         if self.websocket.client_state is WebSocketState.CONNECTED:
             with contextlib.suppress(RuntimeError, OSError):
                 await self.websocket.close(code, reason.encode()[:120].decode(errors="ignore"))
@@ -133,10 +137,14 @@ class EpisodeRunner:
         async with self.service.lock:
             previous = self.service.running.get(episode_id)
             if previous is not None:
-                await previous.stop(4409, "episode_taken_over: the drive was opened in another window")
+                await previous.stop(
+                    CloseCode.CONFLICT,
+                    close_reason(CloseReason.EPISODE_TAKEN_OVER, "the drive was opened in another window"),
+                )
             self.service.running[episode_id] = self
         handle: SimHandle | None = None
         try:
+            pool, model_sha256, task_prior = self.service.started()
             spec, history, attempts = await asyncio.to_thread(
                 store.claim,
                 self.db,
@@ -144,12 +152,12 @@ class EpisodeRunner:
                 episode_id,
                 self.service.owner,
                 self.settings.episode_lease_s,
-                self.service.model_sha256,
+                model_sha256,
                 self.settings.fast_road,
-                task_prior=self.service.task_prior,
+                task_prior=task_prior,
             )
             try:
-                handle, resume = await self.service.pool.open(spec, history)
+                handle, resume = await pool.open(spec, history)
                 await asyncio.to_thread(
                     store.store_frames, self.db, episode_id, self.service.owner, resume.rows, resume.features
                 )
@@ -164,8 +172,9 @@ class EpisodeRunner:
                     task.cancel()
                 await asyncio.gather(*self._tasks, return_exceptions=True)
                 for task in finished:
-                    if not task.cancelled() and task.exception() is not None:
-                        raise task.exception()
+                    error = None if task.cancelled() else task.exception()
+                    if error is not None:
+                        raise error
             finally:
                 if handle is not None:
                     await handle.close()
@@ -175,7 +184,7 @@ class EpisodeRunner:
                 del self.service.running[episode_id]
             self.done.set()
 
-    async def stop(self, code: int, reason: str) -> None:
+    async def stop(self, code: CloseCode, reason: str) -> None:
         """End this connection (another one takes the episode over) and wait until its lease is released."""
         await self.conn.close(code, reason)
         for task in self._tasks:
@@ -215,7 +224,7 @@ class EpisodeRunner:
             lease_s = self.settings.episode_lease_s
             held = await asyncio.to_thread(store.renew, self.db, self.access.episode_id, self.service.owner, lease_s)
             if not held and not self._ending:  # finishing the episode clears the lease itself
-                raise ConflictError("another connection runs this drive now", code="episode_busy")
+                raise ConflictError("another connection runs this drive now", code=CloseReason.EPISODE_BUSY)
 
     # -- the drive ------------------------------------------------------------------------------------------
 
@@ -291,6 +300,8 @@ class EpisodeRunner:
         episode_id = self.access.episode_id
         owner = self.service.owner
         await asyncio.to_thread(store.open_query, self.db, episode_id, owner, decision_id, decision, utcnow())
+        if decision.left_action is None or decision.right_action is None:
+            raise RuntimeError("a query decision comes with its two options")
         sides = {"left": decision.left_action, "right": decision.right_action}
         options = {
             side: QueryOption(
@@ -358,7 +369,7 @@ class EpisodeRunner:
                 next_page_id=next_page,
             )
         )
-        await self.conn.close(1000, "episode_end")
+        await self.conn.close(CloseCode.EPISODE_END, close_reason(CloseReason.EPISODE_END))
 
     # -- client messages ------------------------------------------------------------------------------------
 
@@ -395,12 +406,12 @@ class EpisodeRunner:
             return
         step, sub = parse_query_id(message.query_id)
         async with self._query_lock:
-            current = self._query
+            current, waiting = self._query, self._answer
             is_open = (
                 current is not None
                 and (current.step, current.sub) == (step, sub)
-                and self._answer is not None
-                and not self._answer.done()
+                and waiting is not None
+                and not waiting.done()
             )
             try:
                 chosen, duplicate = await asyncio.to_thread(
@@ -413,7 +424,7 @@ class EpisodeRunner:
                     message.side,
                     message.answered_at_ms - message.shown_at_ms,
                     message.answer_id or message.query_id,
-                    current.belief_after if is_open else None,
+                    current.belief_after if is_open and current is not None else None,
                     utcnow(),
                 )
             except LeaseLostError:
@@ -422,8 +433,8 @@ class EpisodeRunner:
                 await self._refuse(exc)
                 return
             await self.conn.send(AnswerAckMessage(query_id=message.query_id, side=message.side, duplicate=duplicate))
-            if is_open and not duplicate:
-                self._answer.set_result(chosen)
+            if is_open and waiting is not None and not duplicate:
+                waiting.set_result(chosen)
 
     async def _refuse(self, error: ServerError) -> None:
         await self.conn.send(ErrorMessage(status=error.status_code, error=error.code, detail=error.detail))
