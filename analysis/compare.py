@@ -94,12 +94,12 @@ class Curves:
     @classmethod
     def from_table(cls, table: pd.DataFrame) -> Curves:
         episodes = np.sort(table["episode"].unique())
-        by_point = {}
-        for (method, param), rows in table.groupby(["method", "param"], sort=True):
-            rows = rows.set_index("episode").sort_index()
+        by_point: dict[tuple[str, float], pd.DataFrame] = {}
+        for method, param in table[["method", "param"]].drop_duplicates().itertuples(index=False, name=None):
+            rows = table[(table["method"] == method) & (table["param"] == param)].set_index("episode").sort_index()
             if not np.array_equal(rows.index.to_numpy(), episodes):
                 raise ValueError(f"point {method}={param:g} does not cover the table's {len(episodes)} episodes")
-            by_point[(method, float(param))] = rows
+            by_point[(str(method), float(param))] = rows
         for reference in (NEVER_ASK, KNOWN_TASK):
             if reference not in by_point:
                 raise ValueError(f"the table has no {reference[0]}={reference[1]:g} point (a reference)")
@@ -244,26 +244,28 @@ def summary_markdown(scores: pd.DataFrame, differences: pd.DataFrame) -> str:
             return f"{100 * value:.0f}% [{100 * low:.0f}, {100 * high:.0f}]"
         return f"{value:+.3g} [{low:+.3g}, {high:+.3g}]"
 
-    references = scores[scores["budget"].isna()].set_index("method")
+    reference = {
+        str(method): float(score)
+        for method, score in zip(scores["method"], scores["score"], strict=True)
+        if method in ("never", "known")
+    }
     lines = [
-        f"never asking scores {references.loc['never', 'score']:.4g}, knowing the task "
-        f"{references.loc['known', 'score']:.4g}; 95% BCa intervals over episodes in brackets.",
+        f"never asking scores {reference['never']:.4g}, knowing the task {reference['known']:.4g}; "
+        "95% BCa intervals over episodes in brackets.",
         "",
         "| questions per episode | method | share of the known-task gap | EVOI minus this method |",
         "|---|---|---|---|",
     ]
-    for budget, rows in scores.dropna(subset=["budget"]).groupby("budget", sort=True):
-        diffs = differences[differences["budget"] == budget].set_index("baseline")
-        for row in rows.itertuples():
-            diff = (
-                interval(
-                    diffs.loc[row.method, "difference"], diffs.loc[row.method, "low"], diffs.loc[row.method, "high"]
-                )
-                if row.method in diffs.index
-                else ""
-            )
-            share = interval(row.gap_share, row.gap_low, row.gap_high, percent=True)
-            lines.append(f"| {budget:g} | {row.method} | {share} | {diff} |")
+    difference = {
+        (float(budget), str(baseline)): (float(value), float(low), float(high))
+        for budget, baseline, value, low, high in differences.itertuples(index=False, name=None)
+    }
+    measured = scores.dropna(subset=["budget"]).sort_values("budget", kind="stable")
+    columns = ["budget", "method", "gap_share", "gap_low", "gap_high"]
+    for budget, method, share, low, high in measured[columns].itertuples(index=False, name=None):
+        diff = difference.get((float(budget), str(method)))
+        shown = interval(*diff) if diff is not None else ""
+        lines.append(f"| {float(budget):g} | {method} | {interval(share, low, high, percent=True)} | {shown} |")
     return "\n".join(lines) + "\n"
 
 

@@ -253,12 +253,13 @@ def plot_power(table: pd.DataFrame, out_dir: Path, labels: dict[str, str] | None
     names = {c.metric: c.header for c in TABLE1_COLUMNS}
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for metric, group in table.groupby("metric", sort=False):
+    for metric in table["metric"].unique():
+        group = table[table["metric"] == metric]
         figure, ax = plt.subplots(figsize=(5.2, 3.6))
-        for (a, b), pair in group.groupby(["condition_a", "condition_b"], sort=False):
-            pair = pair.sort_values("n")
-            sign = {"a>b": ">", "b>a": "<"}.get(pair["pool_direction"].iloc[0], "=")
-            label = f"{labels.get(a, a)} {sign} {labels.get(b, b)}"
+        for a, b in group[["condition_a", "condition_b"]].drop_duplicates().itertuples(index=False, name=None):
+            pair = group[(group["condition_a"] == a) & (group["condition_b"] == b)].sort_values("n")
+            sign = {"a>b": ">", "b>a": "<"}.get(str(pair["pool_direction"].iloc[0]), "=")
+            label = f"{labels.get(str(a), str(a))} {sign} {labels.get(str(b), str(b))}"
             ax.plot(pair["n"], pair["power_pool_direction"], marker="o", label=label)
         ax.axhline(TARGET_POWER, color="grey", linestyle="--", linewidth=0.8)
         ax.set_ylim(-0.02, 1.02)
@@ -302,16 +303,17 @@ def summary_markdown(
         "| measure | pair | pool's direction | smallest n with 80% power |",
         "|---|---|---|---|",
     ]
-    for row in recommended.itertuples():
-        a, b = labels.get(row.condition_a, row.condition_a), labels.get(row.condition_b, row.condition_b)
-        sign = {"a>b": f"{a} > {b}", "b>a": f"{a} < {b}"}.get(row.pool_direction, "no difference")
-        if row.pool_direction == "none":
+    columns = ["metric", "condition_a", "condition_b", "pool_direction", "recommended_n"]
+    for metric, first, second, direction, n in recommended[columns].itertuples(index=False, name=None):
+        a, b = labels.get(str(first), str(first)), labels.get(str(second), str(second))
+        sign = {"a>b": f"{a} > {b}", "b>a": f"{a} < {b}"}.get(str(direction), "no difference")
+        if direction == "none":
             size = "(none to detect)"
-        elif np.isfinite(row.recommended_n):
-            size = f"{int(row.recommended_n)}"
+        elif np.isfinite(float(n)):
+            size = f"{int(n)}"
         else:
             size = f"more than {sizes.split(', ')[-1]}"
-        lines.append(f"| {names.get(row.metric, row.metric)} | {a} vs {b} | {sign} | {size} |")
+        lines.append(f"| {names.get(str(metric), str(metric))} | {a} vs {b} | {sign} | {size} |")
     return "\n".join(lines) + "\n"
 
 
