@@ -53,3 +53,32 @@ def test_the_v1_network_behind_the_v1_results_is_kept_intact():
     manifest = read_manifest(v1)
     assert sha256_of(v1 / manifest["weights"]) == manifest["sha256"]
     assert load_task_prior(v1).name == "v1"
+
+
+def test_the_shipped_people_model_is_independent_of_the_robots_and_refused_as_its_library():
+    """The people model (``models/pretrained/driving_people``) answers for simulated people under
+    ``model=people_q``: another seed and other hyperparameters than the robot's network, its own sha256, and a
+    manifest role that every loader of the robot's library refuses."""
+    import pytest
+
+    from models.driving.artifact import PEOPLE_DIR, WrongRoleError
+
+    people = read_manifest(PEOPLE_DIR, "people")
+    robot = read_manifest()
+    assert people["role"] == "people"
+    assert sha256_of(PEOPLE_DIR / people["weights"]) == people["sha256"] != robot["sha256"]
+    assert people["training"]["seed"] != robot["training"]["seed"]
+    different = {
+        key
+        for key, value in people["training"]["hyperparameters"].items()
+        if robot["training"]["hyperparameters"].get(key) != value
+    }
+    assert {"net_arch", "learning_rate", "batch_size", "target_update_interval"} <= different
+    assert load_task_prior(PEOPLE_DIR, "people") is load_task_prior()
+    with pytest.raises(WrongRoleError, match="people network"):
+        load_network(PEOPLE_DIR)
+    network = load_network(PEOPLE_DIR, "people")
+    env = InterjectHighwayEnv(conditioned=True)
+    obs, _ = env.reset(seed=3)
+    q = BoundLibrary(network, np.stack([t.encode() for t in sample_tasks(np.random.default_rng(0), 8)])).q_values(obs)
+    assert q.shape == (8, 5) and np.all(np.isfinite(q))
