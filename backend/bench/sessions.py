@@ -25,6 +25,7 @@ import httpx
 import numpy as np
 
 from backend.bench.report import BenchCase, BenchResult
+from backend.server.readiness import NotReadyError, wait_until_healthy
 from backend.server.settings import PROJECT_ROOT, Settings
 from backend.server.ws.messages import FrameHeader, FrameKind
 
@@ -73,18 +74,10 @@ class _Server:
         command += ["--db", f"sqlite:///{folder / 'bench.sqlite3'}"]
         self.log = (folder / "server.log").open("wb")
         self.process = subprocess.Popen(command, cwd=PROJECT_ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 120
-        while True:
-            if self.process.poll() is not None:
-                raise SystemExit(f"bench server exited:\n{(folder / 'server.log').read_text()}")
-            try:
-                if httpx.get(f"{self.url}/api/v1/health", timeout=1).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise SystemExit("bench server did not start")
-            time.sleep(0.2)
+        try:
+            wait_until_healthy(self.url, self.process, timeout_s=120)
+        except NotReadyError as exc:
+            raise SystemExit(f"bench server: {exc}\n{(folder / 'server.log').read_text()}") from exc
 
     @property
     def url(self) -> str:

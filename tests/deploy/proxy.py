@@ -10,13 +10,11 @@ from __future__ import annotations
 import getpass
 import shutil
 import subprocess
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from string import Template
 
-import httpx
-
+from backend.server.readiness import NotReadyError, wait_until_healthy
 from backend.server.settings import PROJECT_ROOT
 
 TEMPLATE = PROJECT_ROOT / "deploy" / "nginx" / "interject.conf.template"
@@ -77,18 +75,10 @@ class NginxProxy:
                 stdout=subprocess.DEVNULL,
                 stderr=stderr,
             )
-        deadline = time.monotonic() + timeout_s
-        while True:
-            if self.process.poll() is not None:
-                raise RuntimeError(f"nginx exited with {self.process.returncode}")
-            try:
-                if httpx.get(f"{self.url}/api/v1/health", timeout=1).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError("nginx did not answer in time")
-            time.sleep(0.1)
+        try:
+            wait_until_healthy(self.url, self.process, timeout_s, poll_s=0.1)
+        except NotReadyError as exc:
+            raise RuntimeError(f"nginx: {exc}") from exc
 
     def stop(self) -> None:
         if self.process is not None and self.process.poll() is None:

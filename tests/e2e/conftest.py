@@ -13,16 +13,15 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-import httpx
 import pytest
 
 from backend.server.db.engine import Database
+from backend.server.readiness import NotReadyError, wait_until_healthy
 from backend.server.settings import PROJECT_ROOT
 from tests.devmodel import export_development_network
 
@@ -85,18 +84,10 @@ def serve(tmp_path: Path, protocol: Path) -> Iterator[LiveServer]:
         )
     url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 90
-        while True:
-            if process.poll() is not None:
-                pytest.fail(f"server exited with {process.returncode}:\n{log.read_text()}")
-            try:
-                if httpx.get(f"{url}/api/v1/health", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"server did not answer within 90 s:\n{log.read_text()}")
-            time.sleep(0.2)
+        try:
+            wait_until_healthy(url, process, timeout_s=90)
+        except NotReadyError as exc:
+            pytest.fail(f"{exc}:\n{log.read_text()}")
         database = Database(database_url)
         yield LiveServer(url, database, log)
         database.dispose()

@@ -7,13 +7,11 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import httpx
-
 from backend.server.db.engine import Database
+from backend.server.readiness import NotReadyError, wait_until_healthy
 from backend.server.settings import PROJECT_ROOT
 from tests.server.conftest import ADMIN_TOKEN
 
@@ -59,18 +57,10 @@ class LiveServer:
         command += ["--db", self.database_url, "--port", str(self.port)]
         with self.log.open("ab") as output:
             self.process = subprocess.Popen(command, cwd=PROJECT_ROOT, env=env, stdout=output, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + timeout_s
-        while True:
-            if self.process.poll() is not None:
-                raise RuntimeError(f"server exited with {self.process.returncode}:\n{self.log.read_text()}")
-            try:
-                if httpx.get(f"{self.url}/api/v1/health", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"server did not answer within {timeout_s} s:\n{self.log.read_text()}")
-            time.sleep(0.2)
+        try:
+            wait_until_healthy(self.url, self.process, timeout_s)
+        except NotReadyError as exc:
+            raise RuntimeError(f"{exc}:\n{self.log.read_text()}") from exc
         if self.database is None:
             self.database = Database(self.database_url)
 
