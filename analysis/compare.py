@@ -20,7 +20,8 @@ From the curves, at each budget:
 
 Confidence intervals are 95% BCa bootstrap intervals over episodes (:func:`scipy.stats.bootstrap`): a resample
 draws episodes with replacement and recomputes every point's mean questions and score on them, so the
-uncertainty of where each curve sits in questions is included, not only its height.
+uncertainty of where each curve sits in questions is included, not only its height. Where BCa is undefined
+(nearly every resample the same, a share pinned at 100%) the percentile interval stands in.
 
 Run: ``interject compare --episodes analysis/results/driving/sweep_episodes.csv --out DIR``.
 """
@@ -159,8 +160,15 @@ def _bootstrap(statistic, n: int, rng: np.random.Generator, resamples: int) -> t
             rng=rng,
         )
     low, high = np.asarray(result.confidence_interval.low), np.asarray(result.confidence_interval.high)
-    constant = np.ptp(result.bootstrap_distribution, axis=-1) == 0
+    distribution = result.bootstrap_distribution
+    constant = np.ptp(distribution, axis=-1) == 0
     estimate = statistic(np.arange(n))
+    # BCa is undefined where nearly every resample gives the same value (a share pinned at 100%): the
+    # percentile interval stands in there
+    tail = (1 - CONFIDENCE) / 2
+    undefined = ~constant & ~(np.isfinite(low) & np.isfinite(high))
+    low = np.where(undefined, np.quantile(distribution, tail, axis=-1), low)
+    high = np.where(undefined, np.quantile(distribution, 1 - tail, axis=-1), high)
     return np.where(constant, estimate, low), np.where(constant, estimate, high)
 
 
