@@ -46,20 +46,35 @@ def queries_by_position(point: DrivingPoint, block_size: int) -> tuple[float, ..
     return tuple(float(queries[position::block_size].mean()) for position in range(block_size))
 
 
+def check_bracket(method: str, bracket: tuple[float, float]) -> None:
+    """Refuse a search range that is empty or leaves the method's own range (a clear error, not a bisection
+    that silently returns an endpoint)."""
+    low, high, _ = BRACKETS[method]
+    if not low <= bracket[0] < bracket[1] <= high:
+        limits = f"{low:g} <= low < high <= {high:g}"
+        raise ValueError(f"{method}: bracket {bracket[0]:g},{bracket[1]:g} must satisfy {limits}")
+
+
 def bisect_parameter(
     queries_at: Callable[[float], float],
     method: str,
     target: float,
     iterations: int = 10,
     tolerance: float = 0.0,
+    bracket: tuple[float, float] | None = None,
 ) -> CalibrationResult:
     """Bisection on ``queries_at`` (mean queries per episode as a function of the parameter) for ``target``.
 
     Stops after ``iterations`` evaluations, or earlier at the first one within ``tolerance`` queries of the
     target (curves can be steep: Uncertainty's count jumps where its variance crosses the threshold at many
-    states at once, and a fixed number of steps may stop on either side of the jump).
+    states at once, and a fixed number of steps may stop on either side of the jump). ``bracket`` narrows the
+    method's search range, which saves the evaluations that a recalibration near a known value would spend
+    far from it; it must lie inside the method's range.
     """
     low, high, log_scale = BRACKETS[method]
+    if bracket is not None:
+        check_bracket(method, bracket)
+        low, high = bracket
     increasing = method == "random"
     tried: list[tuple[float, float]] = []
 
@@ -88,6 +103,7 @@ def calibrate_condition(
     simulation: DrivingSweepConfig,
     iterations: int = 10,
     tolerance: float = 0.0,
+    bracket: tuple[float, float] | None = None,
 ) -> CalibrationResult:
     """Calibrate one condition by simulated participants (the robot's model with the condition's beta; the
     simulation's teacher answers)."""
@@ -98,13 +114,13 @@ def calibrate_condition(
         points[parameter] = run_driving_point(config, method, parameter)
         return points[parameter].point.mean_queries
 
-    result = bisect_parameter(queries_at, method, target, iterations, tolerance)
+    result = bisect_parameter(queries_at, method, target, iterations, tolerance, bracket)
     by_position = queries_by_position(points[result.parameter], config.block_size)
     return dataclasses.replace(result, by_position=by_position)
 
 
-CalibrationJob = tuple[str, float, float, DrivingSweepConfig, int, float]
-"""(method, beta, target queries, simulation, iterations, tolerance): one condition's calibration."""
+CalibrationJob = tuple[str, float, float, DrivingSweepConfig, int, float, tuple[float, float] | None]
+"""(method, beta, target queries, simulation, iterations, tolerance, bracket): one condition's calibration."""
 
 
 def _calibrate_job(job: CalibrationJob) -> CalibrationResult:
@@ -138,13 +154,18 @@ def calibrate_study(
     tolerance: float,
     block_size: int,
     workers: int = 0,
+    bracket: tuple[float, float] | None = None,
 ) -> list[CalibrationResult]:
     """Calibrate a study's conditions to ``target`` queries per drive (``tolerance``: a fraction of it).
 
     With ``block_size > 1``, each of the simulation's ``episodes`` participants drives a condition's whole
     block on its seeds with the belief carried from drive to drive, as the study does; with 1, drive by drive
     from the prior. ``simulation`` gives the library, the network, the teacher and the scenario order.
+    ``bracket`` narrows every condition's search range (see :func:`bisect_parameter`).
     """
+    for condition in conditions:
+        if bracket is not None:
+            check_bracket(condition.method, bracket)
 
     def condition_simulation(condition: StudyCondition) -> DrivingSweepConfig:
         if block_size == 1:
@@ -157,5 +178,7 @@ def calibrate_study(
             condition_index=condition.index,
         )
 
-    jobs = [(c.method, c.beta, target, condition_simulation(c), iterations, tolerance * target) for c in conditions]
+    jobs = [
+        (c.method, c.beta, target, condition_simulation(c), iterations, tolerance * target, bracket) for c in conditions
+    ]
     return calibrate_conditions(jobs, workers)

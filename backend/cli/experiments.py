@@ -286,6 +286,17 @@ def evaluate_driving(
     typer.echo(summary)
 
 
+def parse_bracket(text: str) -> tuple[float, float] | None:
+    """``--bracket LOW,HIGH`` as two floats (None when not given)."""
+    if not text:
+        return None
+    try:
+        low, high = (float(part) for part in text.split(","))
+    except ValueError as exc:
+        raise typer.BadParameter(f"expected LOW,HIGH, got {text!r}", param_hint="--bracket") from exc
+    return low, high
+
+
 def calibrate(
     protocol: Annotated[Path, typer.Option(help="Protocol YAML whose condition parameters are rewritten.")],
     target_queries: Annotated[float, typer.Option(help="Queries per episode every method should ask.")],
@@ -312,11 +323,18 @@ def calibrate(
         ),
     ] = True,
     teacher: TeacherOption = "",
+    bracket: Annotated[
+        str,
+        typer.Option(
+            help="Search only between LOW,HIGH (e.g. '0.04,0.16' to recalibrate near a known value); "
+            "default: the method's whole range.",
+        ),
+    ] = "",
     dry_run: Annotated[bool, typer.Option(help="Print the parameters without writing the file.")] = False,
     workers: Annotated[int, typer.Option(help="Worker processes, one condition each (0 = one per core).")] = 0,
 ) -> None:
     """Find, by simulation, each condition's parameter so that it asks about Q questions per drive."""
-    from analysis.calibrate import StudyCondition, calibrate_study
+    from analysis.calibrate import StudyCondition, calibrate_study, check_bracket
     from analysis.sweeps.driving import DrivingSweepConfig, expert_config
     from analysis.teacher import parse_teacher
     from backend.server.protocol.edit import set_condition_parameter
@@ -351,8 +369,16 @@ def calibrate(
     else:
         typer.echo(f"simulating {episodes} drives per tried value, each from the prior")
     typer.echo(f"teacher: {simulation.teacher.describe()} (true tasks: {simulation.tasks})")
+    search = parse_bracket(bracket)
+    if search is not None:
+        for _, cond in chosen:
+            try:
+                check_bracket(cond.method, search)
+            except ValueError as exc:
+                raise typer.BadParameter(str(exc), param_hint="--bracket") from exc
+        typer.echo(f"searching between {search[0]:g} and {search[1]:g}")
     study = [StudyCondition(c.id, c.method, c.beta, tuple(loaded.protocol.seeds_for(i)), i) for i, c in chosen]
-    results = calibrate_study(study, simulation, target_queries, iterations, tolerance, block, workers)
+    results = calibrate_study(study, simulation, target_queries, iterations, tolerance, block, workers, search)
     text = loaded.text
     for (index, cond), result in zip(chosen, results, strict=True):
         (key,) = cond.parameters

@@ -47,6 +47,25 @@ def test_bisection_stops_at_the_first_point_within_tolerance():
     assert len(result.tried) == len(calls) < 30
 
 
+def test_a_bracket_narrows_the_search_and_out_of_range_brackets_are_refused():
+    tried: list[float] = []
+
+    def curve(c: float) -> float:
+        tried.append(c)
+        return 12 / (1 + math.log10(1 + c / 1e-3))
+
+    result = bisect_parameter(curve, "evoi", target=6.0, iterations=30, tolerance=0.01, bracket=(4e-3, 2e-2))
+    assert result.parameter == pytest.approx(9e-3, rel=0.02)
+    assert all(4e-3 < c < 2e-2 for c in tried)
+    whole = bisect_parameter(curve, "evoi", target=6.0, iterations=30, tolerance=0.01)
+    assert len(result.tried) < len(whole.tried)
+    for bad in [(0.5, 0.2), (0.1, 0.1), (0.0, 0.5)]:  # empty, or below evoi's range
+        with pytest.raises(ValueError, match="bracket"):
+            bisect_parameter(curve, "evoi", target=6.0, bracket=bad)
+    with pytest.raises(ValueError, match="bracket"):
+        bisect_parameter(lambda p: 40 * p, "random", target=8.0, bracket=(0.1, 1.5))
+
+
 DEMO = Path(__file__).resolve().parents[2] / "study_protocols" / "demo.yaml"
 
 
@@ -108,3 +127,20 @@ def test_calibrate_blocks_simulates_the_protocols_blocks(tmp_path, monkeypatch):
         assert simulation.block_size == protocol_model.episodes.per_condition
         assert simulation.episodes == 2 * simulation.block_size
         assert list(simulation.scenario_seeds) == protocol_model.seeds_for(index)
+
+
+def test_calibrate_command_refuses_a_bad_bracket_before_simulating(tmp_path):
+    protocol, command = calibrate_command(tmp_path, "--condition", "random")
+    before = protocol.read_text()
+    for bad in ["0.5", "a,b", "0.1,2"]:  # one number, not numbers, beyond random's range
+        refused = subprocess.run([*command, "--bracket", bad], capture_output=True, text=True)
+        assert refused.returncode != 0 and "--bracket" in refused.stderr, refused.stderr
+    assert protocol.read_text() == before
+
+
+def test_calibrate_command_searches_inside_the_bracket(tmp_path):
+    protocol, command = calibrate_command(tmp_path, "--condition", "random", "--bracket", "0.3,0.5")
+    done = subprocess.run(command, check=True, capture_output=True, text=True)
+    assert "searching between 0.3 and 0.5" in done.stdout
+    chosen = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}["random"]
+    assert 0.3 < chosen < 0.5
