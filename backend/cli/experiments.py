@@ -37,6 +37,13 @@ class ExpertKind(StrEnum):
     bot = "bot"
 
 
+class NetworkRole(StrEnum):
+    """Whose network an evaluation loads (models.driving.artifact.Role): the robot's library or the people model."""
+
+    robot = "robot"
+    people = "people"
+
+
 DrivingExpert = Annotated[
     ExpertKind,
     typer.Option(
@@ -271,6 +278,9 @@ def evaluate_driving(
     duration: Annotated[int, typer.Option(help="Episode length [s].")] = 40,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     write_manifest: Annotated[bool, typer.Option(help="Store the figures in the model's manifest.")] = False,
+    role: Annotated[
+        NetworkRole, typer.Option(help="The role the network's manifest must give it (people: the people model).")
+    ] = NetworkRole.robot,
     workers: Workers = 0,
 ) -> None:
     """Greedy task-conditioned policy on held-out tasks: return, crashes, adherence, task specificity."""
@@ -279,7 +289,12 @@ def evaluate_driving(
 
     directory = model_dir or PRETRAINED_DIR
     config = EvaluationConfig(
-        n_tasks=tasks, episodes_per_task=episodes_per_task, task_seed=task_seed, duration=duration, model_dir=directory
+        n_tasks=tasks,
+        episodes_per_task=episodes_per_task,
+        task_seed=task_seed,
+        duration=duration,
+        model_dir=directory,
+        role=role.value,
     )
     summary, matrix, rows = evaluate(config, workers)
     write_evaluation(summary, matrix, rows, out, manifest_dir=directory if write_manifest else None)

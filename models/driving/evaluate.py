@@ -23,7 +23,7 @@ import numpy as np
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv, RewardFeatures, SubStep, task_reward
 from backend.envs.tasks import DrivingTask, sample_tasks
-from models.driving.artifact import MANIFEST_FILE, PRETRAINED_DIR, load_network, load_task_prior
+from models.driving.artifact import MANIFEST_FILE, PRETRAINED_DIR, Role, load_network, load_task_prior
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,7 @@ class EvaluationConfig:
     :param task_seed: seed of the held-out tasks (training draws tasks from other streams).
     :param traffic_seed: first traffic seed; episode k uses ``traffic_seed + k``.
     :param duration: episode length [s].
+    :param role: the role the network's manifest must give it (the robot's library, or the people model).
     """
 
     n_tasks: int = 200
@@ -43,6 +44,7 @@ class EvaluationConfig:
     traffic_seed: int = 10_000
     duration: int = 40
     model_dir: Path = PRETRAINED_DIR
+    role: Role = "robot"
 
 
 @dataclass(frozen=True)
@@ -87,7 +89,7 @@ def drive_greedy(network, env: InterjectHighwayEnv, task: DrivingTask, traffic_s
 def _evaluate_task(job: tuple[EvaluationConfig, DrivingTask, list[DrivingTask]]) -> dict:
     """Drive one task's policy on the shared seeds; score its trajectories under every task."""
     config, task, all_tasks = job
-    network, prior = load_network(config.model_dir), load_task_prior(config.model_dir)
+    network, prior = load_network(config.model_dir, config.role), load_task_prior(config.model_dir, config.role)
     env = InterjectHighwayEnv(
         config={"duration": config.duration, "task_prior": prior.name}, fast=True, conditioned=True
     )
@@ -145,7 +147,8 @@ def summarise(config: EvaluationConfig, rows: list[dict]) -> tuple[EvaluationSum
 
 def evaluate(config: EvaluationConfig, workers: int = 0) -> tuple[EvaluationSummary, np.ndarray, list[dict]]:
     """Run the evaluation in worker processes (``workers=0``: one per core)."""
-    tasks = sample_tasks(np.random.default_rng(config.task_seed), config.n_tasks, load_task_prior(config.model_dir))
+    prior = load_task_prior(config.model_dir, config.role)
+    tasks = sample_tasks(np.random.default_rng(config.task_seed), config.n_tasks, prior)
     jobs = [(config, task, tasks) for task in tasks]
     rows = run_jobs(_evaluate_task, jobs, workers, desc="evaluate driving")
     summary, matrix = summarise(config, rows)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -36,3 +37,14 @@ def test_specificity_matrix_scores_each_trajectory_under_every_task(dev_model_di
     assert manifest["evaluation"]["n_tasks"] == 3
     assert (tmp_path / "eval" / "specificity.png").stat().st_size > 0
     np.testing.assert_array_equal(np.load(tmp_path / "eval" / "specificity.npy"), matrix)
+
+
+def test_the_people_model_is_evaluated_only_as_the_people_model(tmp_path):
+    from models.driving.artifact import WrongRoleError
+
+    people_dir = export_development_network(tmp_path / "people", seed=3, hidden=16, role="people")
+    config = EvaluationConfig(n_tasks=2, episodes_per_task=1, duration=2, model_dir=people_dir)
+    with pytest.raises(WrongRoleError):
+        evaluate(config, workers=1)  # the default role is the robot's library
+    summary, matrix, _ = evaluate(dataclasses.replace(config, role="people"), workers=1)
+    assert summary.n_tasks == 2 and matrix.shape == (2, 2)
