@@ -28,7 +28,6 @@ Run: ``interject compare --episodes analysis/results/driving/sweep_episodes.csv 
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +37,7 @@ import pandas as pd
 from scipy import stats
 
 from analysis.pareto import SweepPoint
+from analysis.stats import CONFIDENCE, bootstrap_interval
 
 #: The robot that knows the true task (a pseudo-method of the episode tables).
 KNOWN_TASK = ("known", 0.0)
@@ -46,7 +46,6 @@ NEVER_ASK = ("random", 0.0)
 #: The method whose advantage is measured.
 PROPOSED = "evoi"
 EPISODE_COLUMNS = ("method", "param", "episode", "queries", "score", "crashed", "belief_max")
-CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 4000
 
 
@@ -144,34 +143,6 @@ def _estimates(curves: Curves, budgets: Sequence[float], baselines: Sequence[str
     return np.array([*values, never, known])
 
 
-def _bootstrap(statistic, n: int, rng: np.random.Generator, resamples: int) -> tuple[np.ndarray, np.ndarray]:
-    """BCa interval of every output of ``statistic(indices)``; a constant output gets a zero-width interval."""
-    with warnings.catch_warnings():
-        # a constant output (a score of 1 in every episode) has no BCa interval; it is handled below
-        warnings.simplefilter("ignore", category=stats.DegenerateDataWarning)
-        warnings.simplefilter("ignore", category=RuntimeWarning)
-        result = stats.bootstrap(
-            (np.arange(n),),
-            statistic,
-            vectorized=False,
-            n_resamples=resamples,
-            confidence_level=CONFIDENCE,
-            method="BCa",
-            rng=rng,
-        )
-    low, high = np.asarray(result.confidence_interval.low), np.asarray(result.confidence_interval.high)
-    distribution = result.bootstrap_distribution
-    constant = np.ptp(distribution, axis=-1) == 0
-    estimate = statistic(np.arange(n))
-    # BCa is undefined where nearly every resample gives the same value (a share pinned at 100%): the
-    # percentile interval stands in there
-    tail = (1 - CONFIDENCE) / 2
-    undefined = ~constant & ~(np.isfinite(low) & np.isfinite(high))
-    low = np.where(undefined, np.quantile(distribution, tail, axis=-1), low)
-    high = np.where(undefined, np.quantile(distribution, 1 - tail, axis=-1), high)
-    return np.where(constant, estimate, low), np.where(constant, estimate, high)
-
-
 def default_budgets(curves: Curves, count: int = 4) -> list[float]:
     """``count`` budgets evenly spread up to the largest that every method reaches, to one decimal."""
     top = curves.largest_common_budget()
@@ -199,7 +170,7 @@ def compare(
     baselines = [m for m in curves.methods if m != PROPOSED]
     n = len(curves.episodes)
     estimate = _estimates(curves, budgets, baselines, np.arange(n))
-    low, high = _bootstrap(
+    low, high = bootstrap_interval(
         lambda idx: _estimates(curves, budgets, baselines, idx), n, np.random.default_rng(seed), resamples
     )
     values = iter(zip(estimate, low, high, strict=True))

@@ -8,7 +8,9 @@ participant's completed study episodes, once) and measures speed non-adherence (
 lane adherence (lane-first participants) over the ego's 15 Hz sub-steps, as :mod:`analysis.metrics` does over
 the stored ego frames. The network must be the one the study ran with (``model_sha256`` of its episodes).
 
-Run: ``python -m analysis.known_task --db sqlite:///study.sqlite3 --out known_task.csv``.
+Run: ``python -m analysis.known_task --db sqlite:///study.sqlite3 --out known_task.csv``. Next to the CSV it
+writes ``<stem>_gap.csv``: the share of each baseline's gap to the ceiling that the proposed method closes, with
+its 95% interval (:func:`analysis.differences.gap_shares`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ import pandas as pd
 import typer
 
 from analysis.data import StudyData, load_study
-from analysis.metrics import stated_by_participant, stated_task, study_episodes, study_prior
+from analysis.differences import gap_shares
+from analysis.metrics import participant_metrics, stated_by_participant, stated_task, study_episodes, study_prior
+from analysis.report import proposed_and_baselines
 from backend.compute import run_jobs
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DrivingTask
@@ -80,6 +84,11 @@ def known_task_metrics(data: StudyData, model_dir: Path = PRETRAINED_DIR, worker
     return pd.DataFrame(rows, columns=["participant", "priority", "metric", "value"])
 
 
+def gap_path(out: Path) -> Path:
+    """Where :func:`main` writes the gap shares beside the ceiling's CSV."""
+    return out.with_name(f"{out.stem}_gap.csv")
+
+
 def main(
     db: Annotated[str, typer.Option(help="Study database URL, or an export zip or folder.")],
     out: Annotated[Path, typer.Option(help="CSV file, one row per participant.")],
@@ -87,9 +96,15 @@ def main(
     workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
 ) -> None:
     """Write the known-task ceiling per participant and print its mean ± SE per metric."""
-    rows = known_task_metrics(load_study(db), model_dir, workers)
+    data = load_study(db)
+    rows = known_task_metrics(data, model_dir, workers)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows.to_csv(out, index=False, float_format="%.6f")
+    roles = proposed_and_baselines(data)
+    if roles is not None:
+        shares = gap_shares(participant_metrics(data), rows, *roles)
+        shares.to_csv(gap_path(out), index=False, float_format="%.6g")
+        typer.echo(shares.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     for metric, values in rows.groupby("metric")["value"]:
         se = values.std(ddof=1) / np.sqrt(len(values)) if len(values) > 1 else 0.0
         typer.echo(f"{metric}: {values.mean():.4g} ± {se:.2g} (n = {len(values)})")

@@ -1,5 +1,8 @@
 """``interject report``: Table I (Markdown, LaTeX, CSV), the tests behind it, plots and an HTML page.
 
+Besides Table I's marks, ``differences.csv``/``.md`` state the proposed method's mean paired difference from
+each baseline on every objective measure with a 95% bootstrap interval (:mod:`analysis.differences`).
+
 Everything is a pure function of the study data, written with fixed number formats, so running the report
 again on the same database regenerates the same files byte for byte.
 """
@@ -14,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from analysis.data import StudyData, load_study
+from analysis.differences import PROPOSED_METHOD, differences_markdown, paired_differences
 from analysis.metrics import by_position, episode_metrics, participant_metrics, study_episodes
 from analysis.table1 import TABLE1_COLUMNS, Table1, build_table1, to_csv, to_latex, to_markdown
 
@@ -29,10 +33,26 @@ class Report:
     files: list[Path]
 
 
+def condition_methods(data: StudyData) -> dict[str, str]:
+    """Each condition id's querying method."""
+    assignments = data["condition_assignments"][["condition_id", "method"]].drop_duplicates()
+    return {str(c): str(m) for c, m in zip(assignments["condition_id"], assignments["method"], strict=True)}
+
+
+def proposed_and_baselines(data: StudyData) -> tuple[str, list[str]] | None:
+    """The one condition running the proposed method (EVOI) and the others, in report order; None unless
+    exactly one condition runs it."""
+    methods = condition_methods(data)
+    proposed = [c for c, m in methods.items() if m == PROPOSED_METHOD]
+    if len(proposed) != 1:
+        return None
+    order, _ = condition_labels(data)
+    return proposed[0], [c for c in order if c != proposed[0]]
+
+
 def condition_labels(data: StudyData) -> tuple[list[str], dict[str, str]]:
     """Conditions ordered Ours, Uncertainty, Random (then by id), labelled by method."""
-    assignments = data["condition_assignments"][["condition_id", "method"]].drop_duplicates()
-    methods = {str(c): str(m) for c, m in zip(assignments["condition_id"], assignments["method"], strict=True)}
+    methods = condition_methods(data)
     rank = {m: k for k, m in enumerate(METHOD_ORDER)}
     order = sorted(methods, key=lambda c: (rank.get(methods[c], len(rank)), c))
     counts = pd.Series([methods[c] for c in order]).value_counts()
@@ -230,6 +250,11 @@ def write_report(source: str | Path, out: Path, slug: str | None = None, real_on
         "metrics.csv": metrics.to_csv(index=False, float_format="%.6f"),
         "by_position.csv": positions.to_csv(index=False, float_format="%.6f"),
     }
+    roles = proposed_and_baselines(data)
+    if roles is not None:  # the proposed method minus each baseline, with intervals
+        differences = paired_differences(metrics, *roles)
+        files["differences.csv"] = differences.to_csv(index=False, float_format="%.6g")
+        files["differences.md"] = synthetic_notice(metrics) + differences_markdown(differences, labels)
     written = []
     for name, text in files.items():
         (out / name).write_text(text)

@@ -6,6 +6,8 @@
   matched-pairs rank-biserial correlation ``r = (R+ - R-) / (R+ + R-)`` as effect size.
 - :func:`holm`: Holm's step-down adjustment of a family of p-values.
 - :func:`compare_conditions`: every pair of conditions for one metric, Holm-adjusted within the metric.
+- :func:`bootstrap_interval`: 95% BCa bootstrap intervals of a statistic of resampled units (episodes,
+  participants), the one interval every claim of the analysis states.
 
 All functions return plain numbers or pandas DataFrames with documented columns.
 """
@@ -13,12 +15,53 @@ All functions return plain numbers or pandas DataFrames with documented columns.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Hashable
+import warnings
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from scipy import stats
+
+#: confidence level of every interval the analysis states
+CONFIDENCE = 0.95
+
+
+def bootstrap_interval(
+    statistic: Callable[[np.ndarray], np.ndarray],
+    n: int,
+    rng: np.random.Generator,
+    resamples: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """BCa interval of every output of ``statistic(indices)``, resampling ``n`` units with replacement.
+
+    ``statistic`` maps an index array into the units to an array of estimates. A constant output gets a
+    zero-width interval; where BCa is undefined (nearly every resample the same, a share pinned at 100%) the
+    percentile interval stands in.
+    """
+    with warnings.catch_warnings():
+        # a constant output (a score of 1 in every episode) has no BCa interval; it is handled below
+        warnings.simplefilter("ignore", category=stats.DegenerateDataWarning)
+        warnings.simplefilter("ignore", category=RuntimeWarning)
+        result = stats.bootstrap(
+            (np.arange(n),),
+            statistic,
+            vectorized=False,
+            n_resamples=resamples,
+            confidence_level=CONFIDENCE,
+            method="BCa",
+            rng=rng,
+        )
+    low = np.asarray(result.confidence_interval.low, dtype=float)
+    high = np.asarray(result.confidence_interval.high, dtype=float)
+    distribution = np.asarray(result.bootstrap_distribution, dtype=float)
+    constant = np.ptp(distribution, axis=-1) == 0
+    estimate = np.asarray(statistic(np.arange(n)), dtype=float)
+    tail = (1 - CONFIDENCE) / 2
+    undefined = ~constant & ~(np.isfinite(low) & np.isfinite(high))
+    low = np.where(undefined, np.quantile(distribution, tail, axis=-1), low)
+    high = np.where(undefined, np.quantile(distribution, 1 - tail, axis=-1), high)
+    return np.where(constant, estimate, low), np.where(constant, estimate, high)
 
 
 def mean_se(values: np.ndarray) -> tuple[float, float]:

@@ -56,3 +56,31 @@ def test_a_study_run_with_another_network_is_refused(tmp_path, model_dir):
         connection.execute(sa.text("UPDATE episodes SET model_sha256 = :sha"), {"sha": "f" * 64})
     with pytest.raises(KnownTaskError, match="ran with network"):
         known_task_metrics(load_study(url), model_dir, workers=1)
+
+
+def test_the_command_writes_the_ceiling_and_the_share_of_each_baselines_gap(tmp_path, model_dir):
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from analysis.differences import GAP_COLUMNS
+    from analysis.known_task import gap_path, main
+
+    episodes = [EpisodeSpec(condition, block, frames=[(1, 25.0, False)]) for block, condition in enumerate(ORDER)]
+    people = [ParticipantSpec(f"laner{k}", "lane", 1 + k, 22.0, ORDER, episodes=episodes) for k in range(3)]
+    url = build_database(tmp_path / "study.sqlite3", people)
+    out = tmp_path / "known_task.csv"
+    app = typer_app(main)
+    result = CliRunner().invoke(app, ["--db", url, "--out", str(out), "--model-dir", str(model_dir), "--workers", "1"])
+    assert result.exit_code == 0, result.output
+    assert len(pd.read_csv(out)) == 3
+    shares = pd.read_csv(gap_path(out))
+    assert list(shares.columns) == list(GAP_COLUMNS)
+    assert set(shares["baseline"]) == {"uncertainty", "random"} and set(shares["metric"]) == {"lane_adherence"}
+
+
+def typer_app(function):
+    import typer
+
+    app = typer.Typer()
+    app.command()(function)
+    return app

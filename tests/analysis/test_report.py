@@ -92,6 +92,8 @@ def test_report_writes_every_file_and_regenerates_byte_for_byte(url, tmp_path):
             "tests.csv",
             "metrics.csv",
             "by_position.csv",
+            "differences.csv",
+            "differences.md",
             "metrics.png",
             "queries_over_time.png",
             "response_times.png",
@@ -101,6 +103,11 @@ def test_report_writes_every_file_and_regenerates_byte_for_byte(url, tmp_path):
     for name in names:
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     assert "Ours" in (tmp_path / "a" / "table1.md").read_text()
+    differences = pd.read_csv(tmp_path / "a" / "differences.csv")
+    assert set(differences["baseline"]) == {"uncertainty", "random"} and set(differences["condition"]) == {"ours"}
+    repetitive = differences.set_index(["metric", "baseline"]).loc[("repetitive", "uncertainty")]
+    assert repetitive["difference"] == pytest.approx(-np.mean([3, 4] * 4))  # Ours repeats nothing
+    assert "Ours - Uncertainty" in (tmp_path / "a" / "differences.md").read_text()
     assert "ab" * 32 in (tmp_path / "a" / "report.html").read_text()
 
 
