@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -112,7 +113,10 @@ def calibrate_condition(
 
     def queries_at(parameter: float) -> float:
         points[parameter] = run_driving_point(config, method, parameter)
-        return points[parameter].point.mean_queries
+        queries = points[parameter].point.mean_queries
+        # each evaluation simulates every participant's block (minutes): say where the search stands
+        print(f"{method}: tried {parameter:.6g} -> {queries:.2f} queries per drive", file=sys.stderr, flush=True)
+        return queries
 
     result = bisect_parameter(queries_at, method, target, iterations, tolerance, bracket)
     by_position = queries_by_position(points[result.parameter], config.block_size)
