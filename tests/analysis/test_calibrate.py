@@ -142,6 +142,7 @@ def test_calibrate_command_searches_inside_the_bracket(tmp_path):
     protocol, command = calibrate_command(tmp_path, "--condition", "random", "--bracket", "0.3,0.5")
     done = subprocess.run(command, check=True, capture_output=True, text=True)
     assert "searching between 0.3 and 0.5" in done.stdout
-    assert done.stderr.count("random: tried ") == 2  # each of the two evaluations reported as it ends
+    tried = [float(line.split("tried ")[1].split()[0]) for line in done.stderr.splitlines() if "random: tried " in line]
+    assert tried and all(0.3 < value < 0.5 for value in tried)  # each evaluation reported as it ends
     chosen = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}["random"]
     assert 0.3 < chosen < 0.5
