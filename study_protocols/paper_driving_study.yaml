@@ -10,7 +10,10 @@
 #   interject calibrate --protocol study_protocols/paper_driving_study.yaml --target-queries 8 \
 #       --teacher beta=5,mistake=0.1 --episodes 12 --tolerance 0.05
 # (simulated participants as `interject bots` answers, imperfect: see analysis/results/driving/README.md).
-# Recalibrate when the model changes.
+# Uncertainty, whose questions vary most between participants, was then recalibrated with 40 simulated
+# participants (`--condition uncertainty --episodes 40 --bracket 0.041,0.164`): 8.71 questions per drive at
+# 0.082, 3.57 at 0.116; its threshold is interpolated between the two on a log scale (the bisection's next
+# steps would have taken another hour). Recalibrate when the model changes.
 schema_version: 1
 slug: paper-driving-study
 title: Teaching a self-driving car your preferences
@@ -28,7 +31,7 @@ conditions:
     repeat_rule: exclude
   - id: uncertainty
     method: uncertainty
-    threshold: 0.082047  # posterior variance of Q(s, a*) (units of Q^2): 7.92 queries per drive over a block
+    threshold: 0.085992  # posterior variance of Q(s, a*) (units of Q^2): 8 queries per drive over a block, interpolated
     beta: 10
     repeat_rule: exclude
   - id: random
