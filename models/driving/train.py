@@ -9,17 +9,15 @@ reset, so a library of N hypotheses is one batched forward pass
 (learning starts at 200 steps, one gradient step per environment step, target network synced every 50
 updates, epsilon decaying over the first 70% of training).
 
-Training runs in chunks between checkpoints; a checkpoint (model with optimizer state, replay buffer and a
-JSON state) lets a later session continue with ``--resume``. A run from scratch is deterministic for its
+Checkpoints and resume are the shared harness's (:mod:`models.training`); a checkpoint lets a later session
+continue with ``--resume``, also on another number of envs. A run from scratch is deterministic for its
 seed; after a resume the environment seeds are derived from the seed and the step count, so a resumed run is
 deterministic for (seed, checkpoint) but its random draws differ from an uninterrupted run's.
 """
 
 from __future__ import annotations
 
-import json
-import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -27,14 +25,11 @@ import numpy as np
 
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DEFAULT_PRIOR, task_prior
+from models import training
 from models.driving.artifact import Role
 
 if TYPE_CHECKING:
     import gymnasium
-
-CHECKPOINT_MODEL = "model.zip"
-CHECKPOINT_BUFFER = "replay_buffer.pkl"
-CHECKPOINT_STATE = "state.json"
 
 
 @dataclass(frozen=True)
@@ -85,28 +80,27 @@ HYPERPARAMETER_SETS = {"paper": DQNHyperparameters(), "people": PEOPLE_HYPERPARA
 """Named settings for ``interject train driving --hyper``."""
 
 
-@dataclass(frozen=True)
-class TrainConfig:
-    """One training run of the driving Q-library."""
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig(training.RunConfig):
+    """One training run of the driving Q-library (the harness's options with this run's defaults, and its own)."""
 
     total_steps: int = 200_000
-    """Environment steps (over all envs) to reach; a resumed run continues up to this total."""
+    checkpoint_dir: Path = Path("models/checkpoints/driving")
+    checkpoint_every: int = 10_000
     n_envs: int = 2
     """Parallel environments (subprocesses when more than one)."""
-    seed: int = 0
-    """Seed of the network initialisation, exploration and traffic."""
-    checkpoint_dir: Path = Path("models/checkpoints/driving")
-    """Where checkpoints go (and are read from with ``resume``)."""
-    checkpoint_every: int = 10_000
-    """Environment steps between checkpoints."""
     task_prior: str = DEFAULT_PRIOR.name
     """Name of the task prior omega is drawn from (and encoded with); a resume keeps the checkpoint's."""
-    resume: bool = False
-    """Continue from the checkpoint in ``checkpoint_dir``."""
-    progress: bool = True
-    """Show a progress bar."""
     hyper: DQNHyperparameters = field(default_factory=DQNHyperparameters)
     """The DQN settings."""
+
+    def state_fields(self) -> dict[str, object]:
+        """What the checkpoint's state records of this run besides the harness's entries."""
+        return {
+            "seed": self.seed,
+            "task_prior": self.task_prior,
+            "hyperparameters": training.hyperparameter_record(self.hyper),
+        }
 
 
 def make_training_env(rank: int, seed: int, prior: str = DEFAULT_PRIOR.name):
@@ -166,53 +160,9 @@ def regroup_replay_buffer(buffer, n_envs: int) -> None:
 
 def read_state(checkpoint_dir: Path) -> dict:
     """The JSON state of the checkpoint in ``checkpoint_dir`` (a state from before priors were named is ``v1``'s)."""
-    state = json.loads((checkpoint_dir / CHECKPOINT_STATE).read_text())
+    state = training.read_state(checkpoint_dir)
     state.setdefault("task_prior", "v1")
     return state
-
-
-@dataclass
-class RunClock:
-    """Wall time of a run across sessions: what earlier sessions spent plus this one's elapsed time."""
-
-    before: float = 0.0
-    started: float = field(default_factory=time.time)
-
-    def total(self) -> float:
-        return self.before + time.time() - self.started
-
-
-def progress_record(model, clock: RunClock) -> dict:
-    """One line of the training history: steps, cumulative wall time and recent episode statistics."""
-    return {"steps": int(model.num_timesteps), "wall_seconds": round(clock.total(), 1), **episode_summary(model)}
-
-
-def hyperparameter_record(hyper: DQNHyperparameters) -> dict:
-    """The hyperparameters as the checkpoint's JSON state stores them (tuples as lists)."""
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(hyper).items()}
-
-
-def save_checkpoint(model, config: TrainConfig, clock: RunClock, history: list[dict], segments: list[dict]) -> None:
-    """Model (with optimizer), replay buffer and state. Every file is written under a temporary name and
-    renamed into place, so a kill mid-write leaves the previous checkpoint's files intact."""
-    directory = config.checkpoint_dir
-    directory.mkdir(parents=True, exist_ok=True)
-    model.save(directory / ("tmp_" + CHECKPOINT_MODEL))
-    model.save_replay_buffer(directory / ("tmp_" + CHECKPOINT_BUFFER))
-    state = {
-        "steps": int(model.num_timesteps),
-        "total_steps": config.total_steps,
-        "seed": config.seed,
-        "n_envs": config.n_envs,
-        "task_prior": config.task_prior,
-        "hyperparameters": hyperparameter_record(config.hyper),
-        "wall_seconds": round(clock.total(), 1),
-        "history": history,
-        "segments": segments,
-    }
-    (directory / ("tmp_" + CHECKPOINT_STATE)).write_text(json.dumps(state, indent=2) + "\n")
-    for name in (CHECKPOINT_MODEL, CHECKPOINT_BUFFER, CHECKPOINT_STATE):
-        (directory / ("tmp_" + name)).replace(directory / name)
 
 
 def build_model(config: TrainConfig, env):
@@ -240,57 +190,17 @@ def build_model(config: TrainConfig, env):
     )
 
 
-def episode_summary(model) -> dict:
-    """Mean return and length of the recent episodes SB3 keeps (its episode info buffer)."""
-    infos = list(model.ep_info_buffer or [])
-    if not infos:
-        return {"episodes": 0}
-    return {
-        "episodes": len(infos),
-        "mean_return": float(np.mean([i["r"] for i in infos])),
-        "mean_length": float(np.mean([i["l"] for i in infos])),
-    }
-
-
-def make_checkpoint_callback(config: TrainConfig, clock: RunClock, history: list[dict], segments: list[dict]):
-    """An SB3 callback that checkpoints every ``config.checkpoint_every`` environment steps."""
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class Checkpoint(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.last_saved = -1
-
-        def _on_training_start(self) -> None:
-            self.last_saved = self.model.num_timesteps // config.checkpoint_every
-
-        def _on_step(self) -> bool:
-            return True
-
-        def _on_rollout_end(self) -> None:
-            # After the rollout's transitions are in the replay buffer (on_step comes before they are stored).
-            mark = self.model.num_timesteps // config.checkpoint_every
-            if mark > self.last_saved:
-                self.last_saved = mark
-                history.append(progress_record(self.model, clock))
-                save_checkpoint(self.model, config, clock, history, segments)
-
-    return Checkpoint()
-
-
 def train(config: TrainConfig):
     """Train (or resume) up to ``config.total_steps`` steps, checkpointing every ``checkpoint_every``.
 
-    One ``learn`` call spans the rest of the run, so SB3's epsilon schedule is measured against the whole
-    run, also after a resume (``reset_num_timesteps=False`` keeps the step count).
+    A resume keeps the checkpoint's task prior and hyperparameters (it refuses others) and regroups its
+    replay buffer for this session's number of envs (:func:`regroup_replay_buffer`).
     """
     import torch
     from stable_baselines3 import DQN
 
     torch.set_num_threads(1)
     task_prior(config.task_prior)  # an unknown name fails before any env starts
-    clock = RunClock()
-    history: list[dict] = []
     if config.resume:
         state = read_state(config.checkpoint_dir)
         if state["task_prior"] != config.task_prior:
@@ -298,39 +208,16 @@ def train(config: TrainConfig):
                 f"the checkpoint in {config.checkpoint_dir} was trained on task prior {state['task_prior']!r}, "
                 f"not {config.task_prior!r}"
             )
-        if state["hyperparameters"] != hyperparameter_record(config.hyper):
-            raise ValueError(f"the checkpoint in {config.checkpoint_dir} was trained with other hyperparameters")
-        history = state["history"]
-        clock.before = state["wall_seconds"]
+        training.check_hyperparameters(state, config.hyper, config.checkpoint_dir)
+        record = training.RunRecord.resumed(state)
         env = make_vec_env(config, seed_offset=state["steps"])
-        model = DQN.load(config.checkpoint_dir / CHECKPOINT_MODEL, env=env, device="cpu")
-        model.load_replay_buffer(config.checkpoint_dir / CHECKPOINT_BUFFER)
+        model = training.load_checkpoint(DQN, config.checkpoint_dir, env)
         regroup_replay_buffer(model.replay_buffer, config.n_envs)
-        segments = state.get("segments") or [
-            {"from_steps": 0, "n_envs": state["n_envs"], "total_steps": state["total_steps"]}
-        ]
     else:
+        record = training.RunRecord()
         env = make_vec_env(config, seed_offset=0)
         model = build_model(config, env)
-        segments = []
-    segment = {"from_steps": int(model.num_timesteps), "n_envs": config.n_envs, "total_steps": config.total_steps}
-    if not segments or any(segments[-1].get(key) != segment[key] for key in ("n_envs", "total_steps")):
-        segments.append(segment)  # where the envs or the run's total (and so the epsilon schedule) changed
-    try:
-        remaining = config.total_steps - model.num_timesteps
-        if remaining > 0:
-            model.learn(
-                total_timesteps=remaining,
-                reset_num_timesteps=False,
-                progress_bar=config.progress,
-                callback=make_checkpoint_callback(config, clock, history, segments),
-            )
-            if not history or history[-1]["steps"] != model.num_timesteps:
-                history.append(progress_record(model, clock))
-            save_checkpoint(model, config, clock, history, segments)
-    finally:
-        env.close()
-    return model
+    return training.continue_run(model, env, config.run_settings(config.n_envs, config.state_fields()), record)
 
 
 def export_checkpoint(checkpoint_dir: Path, out_dir: Path, role: Role = "robot") -> Path:
@@ -338,10 +225,10 @@ def export_checkpoint(checkpoint_dir: Path, out_dir: Path, role: Role = "robot")
     from models.driving.artifact import export_network, network_from_checkpoint
 
     state = read_state(checkpoint_dir)
-    training = {
+    described = {
         key: state[key] for key in ("steps", "total_steps", "seed", "n_envs", "hyperparameters", "wall_seconds")
     }
-    training["segments"] = state.get("segments") or [{"from_steps": 0, "n_envs": state["n_envs"]}]
-    training["last_episodes"] = state["history"][-1] if state["history"] else None
-    network = network_from_checkpoint(checkpoint_dir / CHECKPOINT_MODEL)
-    return export_network(network, out_dir, training, task_prior(state["task_prior"]), role)
+    described["segments"] = state.get("segments") or [{"from_steps": 0, "n_envs": state["n_envs"]}]
+    described["last_episodes"] = state["history"][-1] if state["history"] else None
+    network = network_from_checkpoint(checkpoint_dir / training.CHECKPOINT_MODEL)
+    return export_network(network, out_dir, described, task_prior(state["task_prior"]), role)

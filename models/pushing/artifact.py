@@ -106,9 +106,10 @@ def network_from_checkpoint(model_zip: Path) -> GoalConditionedActorCritic:
 
 def export_checkpoint(checkpoint_dir: Path, out_dir: Path = PRETRAINED_DIR) -> Path:
     """Export a training checkpoint as the shipped artifact (weights and manifest)."""
-    from models.pushing.train import CHECKPOINT_MODEL, read_state
+    from models.training import CHECKPOINT_MODEL, RunRecord, read_state
 
     state = read_state(checkpoint_dir)
     training = {key: state[key] for key in ("steps", "total_steps", "seed", "hyperparameters", "wall_seconds")}
+    training["segments"] = RunRecord.resumed(state).segments
     training["last_episodes"] = state["history"][-1] if state["history"] else None
     return export_network(network_from_checkpoint(checkpoint_dir / CHECKPOINT_MODEL), out_dir, training)

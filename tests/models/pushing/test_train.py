@@ -17,7 +17,8 @@ from models.pushing.artifact import (
     write_evaluation,
 )
 from models.pushing.library import GoalLibrary
-from models.pushing.train import SACHyperparameters, TrainConfig, read_state, train
+from models.pushing.train import SACHyperparameters, TrainConfig, train
+from models.training import read_state
 
 TINY = SACHyperparameters(learning_starts=100, buffer_size=1000, batch_size=16, net_arch=(32, 32))
 
@@ -56,7 +57,12 @@ def test_resume_continues_to_the_new_total(trained, tmp_path):
     model = train(tiny_config(copy, 300, resume=True))
     assert model.num_timesteps == 300
     assert model.replay_buffer.size() == 300
-    assert [entry["steps"] for entry in read_state(copy)["history"]] == [100, 200, 300]
+    state = read_state(copy)
+    assert [entry["steps"] for entry in state["history"]] == [100, 200, 300]
+    assert state["segments"] == [
+        {"from_steps": 0, "n_envs": 1, "total_steps": 200},
+        {"from_steps": 200, "n_envs": 1, "total_steps": 300},
+    ]
 
 
 def torch_reference(model, obs: dict, goals: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
