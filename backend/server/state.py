@@ -3,15 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from backend.server.db.engine import Database
+from backend.server.episodes.service import EpisodeService
 from backend.server.ratelimit import RateLimits
 from backend.server.services.studies import ProtocolCache
 from backend.server.settings import Settings
-
-if TYPE_CHECKING:
-    from backend.server.episodes.service import EpisodeService
 
 
 @dataclass(frozen=True)
@@ -24,5 +21,5 @@ class ServerState:
     """The study registered from the protocol file at start."""
     limits: RateLimits
     """Per-address and per-participant budgets (entries, failed authentications, events)."""
-    episodes: EpisodeService | None = None
+    episodes: EpisodeService
     """Simulation workers and running episodes (started by the app's lifespan)."""

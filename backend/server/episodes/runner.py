@@ -134,14 +134,7 @@ class EpisodeRunner:
     async def run(self) -> None:
         """Take the episode over from any other connection of this process, claim its lease, drive it."""
         episode_id = self.access.episode_id
-        async with self.service.lock:
-            previous = self.service.running.get(episode_id)
-            if previous is not None:
-                await previous.stop(
-                    CloseCode.CONFLICT,
-                    close_reason(CloseReason.EPISODE_TAKEN_OVER, "the drive was opened in another window"),
-                )
-            self.service.running[episode_id] = self
+        await self.service.take_over(episode_id, self)
         handle: SimHandle | None = None
         try:
             pool, model_sha256, task_prior = self.service.started()
@@ -180,8 +173,7 @@ class EpisodeRunner:
                     await handle.close()
                 await asyncio.to_thread(store.release, self.db, episode_id, self.service.owner)
         finally:
-            if self.service.running.get(episode_id) is self:
-                del self.service.running[episode_id]
+            self.service.release(episode_id, self)
             self.done.set()
 
     async def stop(self, code: CloseCode, reason: str) -> None:

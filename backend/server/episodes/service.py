@@ -6,22 +6,29 @@ import asyncio
 import os
 import socket
 import uuid
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from backend.server.episodes.workers import WorkerPool
 from backend.server.settings import Settings
+from backend.server.ws.messages import CloseCode, CloseReason, close_reason
 from models.driving.artifact import load_task_prior, read_manifest
 
-if TYPE_CHECKING:
-    from backend.server.episodes.runner import EpisodeRunner
+
+class RunningEpisode(Protocol):
+    """What the service needs of a connection that runs an episode: a way to end it (the runner is one)."""
+
+    async def stop(self, code: CloseCode, reason: str) -> None:
+        """Close the connection and return once its lease is released."""
+        ...
 
 
 class EpisodeService:
     """Started with the app (lifespan): checks the driving model, spawns the workers.
 
     ``owner`` names this process in episode leases (host, pid and a random part, so a restarted process with
-    a recycled pid is still someone else). ``running`` maps an episode row id to the connection running it
-    in this process, so a second connection to the same episode (a refresh) takes it over.
+    a recycled pid is still someone else). The service also knows which connection runs each episode in this
+    process, so a second connection to the same episode (a refresh) takes it over: :meth:`take_over` and
+    :meth:`release` are the only ways in and out of that table.
     """
 
     def __init__(self, settings: Settings) -> None:
@@ -30,8 +37,8 @@ class EpisodeService:
         self.pool: WorkerPool | None = None
         self.model_sha256: str | None = None
         self.task_prior: str | None = None
-        self.running: dict[int, EpisodeRunner] = {}
-        self.lock = asyncio.Lock()
+        self._running: dict[int, RunningEpisode] = {}
+        self._lock = asyncio.Lock()
 
     def start(self) -> None:
         """Read the model's manifest (a missing or corrupt artifact stops the server) and start the workers."""
@@ -40,6 +47,10 @@ class EpisodeService:
         self.task_prior = load_task_prior(self.settings.model_dir).name
         self.pool = WorkerPool(self.settings.model_dir, self.settings.episode_workers)
         self.pool.start()
+
+    def is_started(self) -> bool:
+        """Whether the workers run (between :meth:`start` and :meth:`stop`)."""
+        return self.pool is not None
 
     def started(self) -> tuple[WorkerPool, str, str]:
         """The workers, the model's sha256 and its task prior, once :meth:`start` has run."""
@@ -51,3 +62,27 @@ class EpisodeService:
         if self.pool is not None:
             self.pool.stop()
             self.pool = None
+
+    async def take_over(self, episode_id: int, runner: RunningEpisode) -> None:
+        """Make ``runner`` the one running the episode here, after stopping (and awaiting) the one before.
+
+        The earlier connection is closed as taken over, and only once it has released the episode's lease
+        does the new one go on to claim it; the lock keeps two take-overs of one episode from interleaving.
+        """
+        async with self._lock:
+            previous = self._running.get(episode_id)
+            if previous is not None:
+                await previous.stop(
+                    CloseCode.CONFLICT,
+                    close_reason(CloseReason.EPISODE_TAKEN_OVER, "the drive was opened in another window"),
+                )
+            self._running[episode_id] = runner
+
+    def release(self, episode_id: int, runner: RunningEpisode) -> None:
+        """Forget ``runner`` for the episode, unless another connection has taken it over since."""
+        if self._running.get(episode_id) is runner:
+            del self._running[episode_id]
+
+    def running(self, episode_id: int) -> RunningEpisode | None:
+        """The connection that runs the episode in this process, if one does."""
+        return self._running.get(episode_id)

@@ -36,7 +36,7 @@ async def episode_stream(websocket: WebSocket, episode_id: str) -> None:
     await websocket.accept()
     conn = Connection(websocket, state.settings.ws_max_message_bytes)
     try:
-        if service is None or service.pool is None:
+        if not service.is_started():
             await conn.close(
                 CloseCode.TRY_AGAIN, close_reason(CloseReason.UNAVAILABLE, "the simulation workers are not running")
             )
