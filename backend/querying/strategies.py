@@ -16,7 +16,7 @@ import numpy as np
 
 from backend.querying.decision import Decision, DecisionKind
 from backend.querying.errors import ValueRangeError
-from backend.querying.evoi import check_library_inputs, evoi_of_pairs, unordered_pairs
+from backend.querying.evoi import check_library_inputs, evoi_matrix, unordered_pairs
 
 Pair = tuple[int, int]
 
@@ -94,13 +94,10 @@ class EVOIStrategy(DiscreteStrategy):
         rng: np.random.Generator,
         excluded: Collection[Pair] = (),
     ) -> Decision:
-        q, weights = check_library_inputs(q, weights, beta)
-        n_actions = q.shape[1]
-        first, second = unordered_pairs(n_actions)
-        values = evoi_of_pairs(q, weights, beta, first, second)
-        matrix = np.zeros((n_actions, n_actions))
-        matrix[first, second] = values
-        matrix[second, first] = values
+        matrix = evoi_matrix(q, weights, beta)  # checks the inputs
+        q, weights = np.asarray(q, dtype=float), np.asarray(weights, dtype=float)
+        first, second = unordered_pairs(q.shape[1])
+        values = matrix[first, second]
         expected_q = weights @ q
         if excluded:
             allowed = np.array([(int(i), int(j)) not in excluded for i, j in zip(first, second, strict=True)])

@@ -28,7 +28,8 @@ def test_evoi_strategy_asks_the_argmax_pair_exactly_when_it_beats_c(lib):
     best = matrix.max()
     for c in (0.0, best / 2, best, best * 2 + 1e-3):
         decision = EVOIStrategy(c).decide(q, weights, beta, np.random.default_rng(0))
-        np.testing.assert_array_equal(decision.scores, matrix)
+        np.testing.assert_array_equal(decision.scores, matrix)  # the strategy's EVOI is evoi_matrix's, bit for bit
+        assert decision.value == best
         if best > c:
             assert decision.kind is DecisionKind.QUERY
             assert matrix[decision.pair] == best
