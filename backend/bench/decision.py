@@ -9,6 +9,8 @@ network of the same shape (the timing does not depend on the weights).
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +22,9 @@ from backend.querying import EVOIStrategy
 from models.artifacts import ArtifactError
 from models.driving.artifact import TASK_START, load_network
 from models.mlp import BoundLibrary, DenseLayer, TaskConditionedMLP
+
+if TYPE_CHECKING:
+    import torch
 
 SIZES = (100, 313, 1000)
 BETA = 10.0
@@ -51,13 +56,10 @@ def per_hypothesis_q(network: TaskConditionedMLP, obs: np.ndarray, tasks: np.nda
     return np.asarray(rows, dtype=np.float64)
 
 
-def run() -> BenchResult:
-    """Median cost of one decision for each library size."""
+def torch_modules(network: TaskConditionedMLP) -> torch.nn.Sequential:
+    """The network as the prototype ran it: torch linear layers with ReLUs between them, same weights."""
     import torch
 
-    use_one_thread()
-    rng = np.random.default_rng(0)
-    network, source = bench_network(rng)
     linear: list[torch.nn.Module] = []
     for k, layer in enumerate(network.layers):
         module = torch.nn.Linear(layer.weight.shape[1], layer.weight.shape[0])
@@ -66,11 +68,20 @@ def run() -> BenchResult:
         linear.append(module)
         if k < len(network.layers) - 1:
             linear.append(torch.nn.ReLU())
-    modules = torch.nn.Sequential(*linear)
+    return torch.nn.Sequential(*linear)
+
+
+def run(sizes: Sequence[int] = SIZES) -> BenchResult:
+    """Median cost of one decision for each library size (``sizes``: smaller ones for a smoke test)."""
+
+    use_one_thread()
+    rng = np.random.default_rng(0)
+    network, source = bench_network(rng)
+    modules = torch_modules(network)
     strategy = EVOIStrategy(c=0.05)
     obs = rng.uniform(-1, 1, size=network.input_dim).astype(np.float32)
     cases = []
-    for n in SIZES:
+    for n in sizes:
         tasks = np.stack([t.encode() for t in sample_tasks(rng, n)])
         library = BoundLibrary(network, tasks)
         weights = np.full(n, 1.0 / n)

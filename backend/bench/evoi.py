@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -36,13 +37,13 @@ def reference_decision(q: np.ndarray, weights: np.ndarray) -> tuple[int, int]:
     return best_pair
 
 
-def run() -> BenchResult:
-    """Median latency of one EVOI decision for each library size N."""
+def run(sizes: Sequence[int] = SIZES) -> BenchResult:
+    """Median latency of one EVOI decision for each library size N (``sizes``: smaller ones for a smoke test)."""
     use_one_thread()
     rng = np.random.default_rng(0)
     strategy = EVOIStrategy(c=0.0)
     cases = []
-    for n in SIZES:
+    for n in sizes:
         q = rng.normal(size=(n, N_ACTIONS))
         weights = rng.dirichlet(np.ones(n))
         ours = median_seconds(

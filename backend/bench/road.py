@@ -12,7 +12,7 @@ times a frame alone (fast lane markings against stock, same scene). Two more row
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import nullcontext
 
 import numpy as np
@@ -45,7 +45,10 @@ def _capturing_env(fast: bool) -> InterjectHighwayEnv:
 
 
 def _paired_costs(
-    make_env: Callable[[bool], InterjectHighwayEnv], work: Callable[[InterjectHighwayEnv, int], None]
+    make_env: Callable[[bool], InterjectHighwayEnv],
+    work: Callable[[InterjectHighwayEnv, int], None],
+    seeds: Sequence[int],
+    steps_per_seed: int,
 ) -> tuple[float, float]:
     """Mean CPU seconds of ``work(env, action)`` for the fast and the stock env, step by step in lockstep.
 
@@ -54,10 +57,10 @@ def _paired_costs(
     envs = {True: make_env(True), False: make_env(False)}
     totals = {True: 0.0, False: 0.0}
     count = 0
-    for seed in SEEDS:
+    for seed in seeds:
         for env in envs.values():
             env.reset(seed=seed)
-        for action in _actions(seed, STEPS_PER_SEED):
+        for action in _actions(seed, steps_per_seed):
             for fast, env in envs.items():
                 start = time.process_time()
                 work(env, action)
@@ -88,12 +91,12 @@ def _preview_pair(env: InterjectHighwayEnv, action: int) -> None:
     env.step(action)
 
 
-def _frame_case() -> BenchCase:
+def _frame_case(seeds: Sequence[int]) -> BenchCase:
     """One frame of the same scene drawn with the fast lane markings and with highway-env's, alternately."""
     env = InterjectHighwayEnv(render_mode="rgb_array")
     totals = {True: 0.0, False: 0.0}
     count = 0
-    for seed in SEEDS:
+    for seed in seeds:
         env.reset(seed=seed)
         for action in _actions(seed, 3):
             env.step(action)
@@ -131,8 +134,11 @@ def _codec_cases() -> list[BenchCase]:
     ]
 
 
-def run() -> BenchResult:
-    """Per-policy-step CPU cost of fast vs stock road, bare, rendered, rendered and encoded, and previews."""
+def run(seeds: Sequence[int] = SEEDS, steps_per_seed: int = STEPS_PER_SEED) -> BenchResult:
+    """Per-policy-step CPU cost of fast vs stock road, bare, rendered, rendered and encoded, and previews.
+
+    ``seeds`` and ``steps_per_seed`` size the episodes (smaller ones for a smoke test).
+    """
     encoder = FrameEncoder()
     cases = []
     specs: list[tuple[str, Callable[[bool], InterjectHighwayEnv], Callable[[InterjectHighwayEnv, int], None]]] = [
@@ -142,9 +148,9 @@ def run() -> BenchResult:
         ("query: 2 rendered 1 s previews + the step", _rendering_env, _preview_pair),
     ]
     for name, make_env, work in specs:
-        ours, baseline = _paired_costs(make_env, work)
+        ours, baseline = _paired_costs(make_env, work, seeds, steps_per_seed)
         cases.append(BenchCase(name, ours * 1e3, baseline * 1e3, "ms CPU per policy step"))
-    cases.append(_frame_case())
+    cases.append(_frame_case(seeds))
     cases += _codec_cases()
     description = "stock highway-env 1.12 Road and lane markings (same env, fast=False), same episodes"
     return BenchResult("road", description, cases)

@@ -19,6 +19,7 @@ import tempfile
 import textwrap
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import httpx
@@ -34,20 +35,23 @@ EPISODE_S = 10
 LADDER = (2, 4, 6, 8, 10, 12, 14, 16, 20, 24, 28, 32, 40, 48)
 THINK_S = 0.5
 
-PROTOCOL = textwrap.dedent(
-    f"""\
-    slug: bench
-    title: Sessions bench
-    conditions:
-      - {{id: bench, method: random, p: 0.15}}
-    episodes: {{per_condition: 1, duration_s: {EPISODE_S}, seeds: [1], countdown_s: 0}}
-    entry: {{prolific: false, links: false, anonymous: true}}
-    consent: {{text: Bench.}}
-    block_survey:
-      title: Bench
-      items: [{{id: ok, kind: likert, text: Fine.}}]
-    """
-)
+
+def protocol_text(episode_s: float) -> str:
+    """The bench's study: one anonymous participant, one ``episode_s`` drive with the Random method."""
+    return textwrap.dedent(
+        f"""\
+        slug: bench
+        title: Sessions bench
+        conditions:
+          - {{id: bench, method: random, p: 0.15}}
+        episodes: {{per_condition: 1, duration_s: {episode_s:g}, seeds: [1], countdown_s: 0}}
+        entry: {{prolific: false, links: false, anonymous: true}}
+        consent: {{text: Bench.}}
+        block_survey:
+          title: Bench
+          items: [{{id: ok, kind: likert, text: Fine.}}]
+        """
+    )
 
 
 def _free_port() -> int:
@@ -59,11 +63,11 @@ def _free_port() -> int:
 class _Server:
     """A fresh server (own SQLite file) for one road."""
 
-    def __init__(self, folder: Path, fast: bool) -> None:
+    def __init__(self, folder: Path, fast: bool, episode_s: float) -> None:
         self.folder = folder
         self.port = _free_port()
         protocol = folder / "bench.yaml"
-        protocol.write_text(PROTOCOL)
+        protocol.write_text(protocol_text(episode_s))
         env = {
             **os.environ,
             "INTERJECT_VAR_DIR": str(folder / "var"),
@@ -150,14 +154,16 @@ def _trial(server: _Server, sessions: int, rng: np.random.Generator) -> tuple[fl
     return p95, len(errors)
 
 
-def _capacity(fast: bool, rng: np.random.Generator) -> tuple[int, dict[int, float]]:
-    """Most sessions held (p95 gap under the limit, no failure) along LADDER, and each trial's p95."""
+def _capacity(
+    fast: bool, rng: np.random.Generator, ladder: Sequence[int], episode_s: float
+) -> tuple[int, dict[int, float]]:
+    """Most sessions held (p95 gap under the limit, no failure) along ``ladder``, and each trial's p95."""
     held, p95s = 0, {}
     with tempfile.TemporaryDirectory(prefix="interject-bench-") as folder:
-        server = _Server(Path(folder), fast)
+        server = _Server(Path(folder), fast, episode_s)
         try:
             _trial(server, 1, rng)  # warm the workers up
-            for sessions in LADDER:
+            for sessions in ladder:
                 p95, failed = _trial(server, sessions, rng)
                 p95s[sessions] = p95
                 road = "fast" if fast else "stock"
@@ -165,20 +171,21 @@ def _capacity(fast: bool, rng: np.random.Generator) -> tuple[int, dict[int, floa
                 if failed or p95 >= GAP_LIMIT_MS:
                     break
                 held = sessions
-            if held == LADDER[-1]:
+            if held == ladder[-1]:
                 print(f"  {road} road held the ladder's top ({held}): its capacity may be higher", flush=True)
         finally:
             server.stop()
     return held, p95s
 
 
-def run() -> BenchResult:
+def run(ladder: Sequence[int] = LADDER, episode_s: float = EPISODE_S) -> BenchResult:
+    """Sessions held by each road along ``ladder`` with ``episode_s`` drives (a short ladder for a smoke test)."""
     rng = np.random.default_rng(0)
-    fast_held, fast_p95 = _capacity(True, rng)
-    stock_held, stock_p95 = _capacity(False, rng)
+    fast_held, fast_p95 = _capacity(True, rng, ladder, episode_s)
+    stock_held, stock_p95 = _capacity(False, rng, ladder, episode_s)
     cases = [
         BenchCase(
-            f"real-time sessions held (p95 frame gap < {GAP_LIMIT_MS:g} ms, {EPISODE_S} s episodes)",
+            f"real-time sessions held (p95 frame gap < {GAP_LIMIT_MS:g} ms, {episode_s:g} s episodes)",
             fast_held,
             stock_held,
             "sessions",
