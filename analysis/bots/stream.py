@@ -19,6 +19,7 @@ from websockets.exceptions import ConnectionClosed
 
 from analysis.bots.choice import Outcome, Side
 from analysis.bots.client import PREVIEW_KINDS, PROTOCOL_VERSION, parse_frame, stream_url
+from analysis.bots.closes import is_refusal
 from analysis.bots.likert import EpisodeLog, Question
 
 Chooser = Callable[[dict[str, Any]], Awaitable[Side]]
@@ -57,7 +58,7 @@ async def drive(base_url: str, episode_id: str, token: str, choose: Chooser, rec
         reason = closed.rcvd.reason if closed.rcvd else ""
         if record.end is not None:
             return
-        if code in (4400, 4401, 4404, 4413, 4422) or (code == 4409 and not reason.startswith("episode_busy")):
+        if is_refusal(code, reason):
             raise DriveRefusedError(f"{code}: {reason}") from closed
         raise DriveInterruptedError(f"{code}: {reason}") from closed
     except OSError as exc:
