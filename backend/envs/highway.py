@@ -20,12 +20,14 @@ lane. The sum is mapped linearly from [sum of negative weights, sum of positive 
 0 off-road. The acceleration-change part is the intended change-of-command term: the previous command is
 remembered (the original prototype never updated it, so it charged every FASTER/SLOWER).
 
-``fast=True`` installs :class:`~backend.envs.fastroad.FastRoad` and lets the vehicles clip scalars with
-:mod:`~backend.envs.scalarclip`; both equal stock highway-env bit for bit. ``fast=False`` keeps the stock
-``Road`` and ``np.clip``. Frames of all 15 sub-steps of a step are captured when
-``capture_frames=True`` (with ``render_mode="rgb_array"``); :meth:`~InterjectHighwayEnv.snapshot`,
-:meth:`~InterjectHighwayEnv.restore` and :meth:`~InterjectHighwayEnv.preview` serve query previews, and
-:func:`replay` rebuilds an episode from (seed, actions).
+``fast=True`` installs :class:`~backend.envs.vectorroad.VectorRoad` (the IDM vehicles of a sub-step decided
+and moved over arrays, on top of :class:`~backend.envs.fastroad.FastRoad`'s shortcuts) and lets the vehicles clip
+scalars with :mod:`~backend.envs.scalarclip`; all equal stock highway-env bit for bit. ``fast=False`` keeps the
+stock ``Road`` and ``np.clip``. :attr:`InterjectHighwayEnv.FAST_ROAD` names the road ``fast=True`` installs (the
+benchmark and the tests set it to ``FastRoad`` to compare the two fast roads). Frames of all 15 sub-steps of a
+step are captured when ``capture_frames=True`` (with ``render_mode="rgb_array"``);
+:meth:`~InterjectHighwayEnv.snapshot`, :meth:`~InterjectHighwayEnv.restore` and
+:meth:`~InterjectHighwayEnv.preview` serve query previews, and :func:`replay` rebuilds an episode from (seed, actions).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from backend.envs.tasks import (
     sample_task,
     task_prior,
 )
+from backend.envs.vectorroad import VectorRoad
 
 lanegraphics.install()  # exact: the same pixels as stock highway-env, drawn faster
 scalarclip.install()  # exact: the same numbers as stock np.clip, without numpy's dispatch for scalars
@@ -135,17 +138,20 @@ class InterjectHighwayEnv(HighwayEnv):
     :param config: overrides of :data:`PAPER_CONFIG` (highway-env keys, e.g. ``screen_width``).
     :param render_mode: ``"rgb_array"`` for off-screen frames (needs ``SDL_VIDEODRIVER=offscreen``, which is
         set if unset), or None.
-    :param fast: install the exact :class:`~backend.envs.fastroad.FastRoad`, clip scalars with the exact
-        :mod:`~backend.envs.scalarclip` and draw frames with the exact fast lane markings of
+    :param fast: install the exact :attr:`FAST_ROAD` (:class:`~backend.envs.vectorroad.VectorRoad`), clip scalars
+        with the exact :mod:`~backend.envs.scalarclip` and draw frames with the exact fast lane markings of
         :mod:`~backend.envs.lanegraphics` (else the stock ``Road``, ``np.clip`` and drawing).
     :param task: the task of every episode; None draws one from the prior at every reset. A
         ``reset(options={"task": ...})`` overrides either for that episode.
     :param capture_frames: keep the frames of all sub-steps of the last step in :attr:`frames`.
-    :param record_traffic: keep every vehicle's (x, y, heading, speed, crashed) after each sub-step of the
-        last step in :attr:`traffic` (for exactness checks and replays).
+    :param record_traffic: keep every vehicle's (x, y, heading, speed, crashed, lane, target lane) after each
+        sub-step of the last step in :attr:`traffic` (for exactness checks and replays).
     :param conditioned: observe the task-conditioned vector of :meth:`conditioned_observation` instead of the
         5 x 5 Kinematics array (what the task-conditioned Q-networks take).
     """
+
+    #: the road ``fast=True`` installs; ``FastRoad`` (the scalar fast road) in the benchmark's comparison
+    FAST_ROAD: type[FastRoad] = VectorRoad
 
     # highway-env is untyped: the attributes of its env this class reassigns, as they are
     observation_space: gym.spaces.Box
@@ -232,7 +238,7 @@ class InterjectHighwayEnv(HighwayEnv):
             self.observation_space = gym.spaces.Box(low=low, high=high, dtype=np.float32)
 
     def _create_road(self) -> None:
-        road_class = FastRoad if self.fast else Road
+        road_class = self.FAST_ROAD if self.fast else Road
         self.road = road_class(
             network=RoadNetwork.straight_road_network(self.config["lanes_count"], speed_limit=30),
             np_random=self.np_random,
@@ -459,9 +465,21 @@ def combine_reward(parts: dict[str, float], weights: dict[str, float], normalize
 
 
 def traffic_state(road: Road) -> np.ndarray:
-    """Every vehicle's (x, y, heading, speed, crashed) as a float64 array, in the road's order."""
+    """Every vehicle's (x, y, heading, speed, crashed, lane, target lane) as a float64 array, in the road's order
+    (lanes by their number on the road; a vehicle without a target lane repeats its lane)."""
     return np.array(
-        [(v.position[0], v.position[1], v.heading, v.speed, float(v.crashed)) for v in road.vehicles],
+        [
+            (
+                v.position[0],
+                v.position[1],
+                v.heading,
+                v.speed,
+                float(v.crashed),
+                v.lane_index[2],
+                getattr(v, "target_lane_index", v.lane_index)[2],
+            )
+            for v in road.vehicles
+        ],
         dtype=np.float64,
     )
 

@@ -1,4 +1,4 @@
-"""The fast road equals stock highway-env bit for bit, query by query and over whole episodes."""
+"""The scalar fast road equals stock highway-env bit for bit, query by query and over whole episodes."""
 
 from __future__ import annotations
 
@@ -14,41 +14,16 @@ from hypothesis import strategies as st
 
 from backend.envs.fastroad import CachedStraightLane, FastRoad, candidate_pairs
 from backend.envs.highway import PAPER_CONFIG, InterjectHighwayEnv, traffic_state
+from tests.envs.equivalence import ALL_SEEDS, CI_SEEDS, ScalarFastEnv, assert_episodes_equal
 
 DEFAULT_SEEDS = (0, 1)
-ALL_SEEDS = tuple(range(100))
-#: The part of the 100 seeds that CI runs (``ci_subset``): ten seeds spread over the range, a different traffic
-#: draw each, enough to catch a fast path that breaks on an ordinary episode; every seed runs in
-#: ``make test-expensive``, which is the check to run before changing the road.
-CI_SEEDS = ALL_SEEDS[4::10]  # 4, 14, ..., 94
-STEPS = 40  # policy steps = simulated seconds of the paper's episode
-
-
-def assert_episodes_equal(seed: int) -> None:
-    """Random actions for 40 s (on past a crash): every vehicle after every sub-step, obs and rewards equal."""
-    stock = InterjectHighwayEnv(fast=False, record_traffic=True)
-    fast = InterjectHighwayEnv(fast=True, record_traffic=True)
-    obs_stock, _ = stock.reset(seed=seed)
-    obs_fast, _ = fast.reset(seed=seed)
-    assert isinstance(fast.road, FastRoad) and type(stock.road) is Road
-    assert np.array_equal(obs_stock, obs_fast)
-    actions = np.random.default_rng(seed).integers(5, size=STEPS)
-    for step, action in enumerate(actions):
-        out_stock = stock.step(int(action))
-        out_fast = fast.step(int(action))
-        assert len(stock.traffic) == len(fast.traffic) == 15
-        for sub_step, (a, b) in enumerate(zip(stock.traffic, fast.traffic, strict=True)):
-            assert np.array_equal(a, b), f"seed {seed}, step {step}, sub-step {sub_step}"
-        assert np.array_equal(out_stock[0], out_fast[0])
-        assert out_stock[1:4] == out_fast[1:4]
-        assert out_stock[4]["rewards"] == out_fast[4]["rewards"]
 
 
 @pytest.mark.parametrize("seed", DEFAULT_SEEDS)
 def test_fast_road_equals_stock_over_an_episode(seed: int) -> None:
     # About 15 s of CPU per seed (a minute on a loaded machine): a whole 40 s episode on stock highway-env and
     # on the fast road, every vehicle compared after every sub-step; a shorter episode misses late lane changes.
-    assert_episodes_equal(seed)
+    assert_episodes_equal(seed, ScalarFastEnv(fast=True))
 
 
 @pytest.mark.expensive
@@ -56,7 +31,7 @@ def test_fast_road_equals_stock_over_an_episode(seed: int) -> None:
     "seed", [pytest.param(seed, marks=pytest.mark.ci_subset) if seed in CI_SEEDS else seed for seed in ALL_SEEDS]
 )
 def test_fast_road_equals_stock_over_100_episodes(seed: int) -> None:
-    assert_episodes_equal(seed)
+    assert_episodes_equal(seed, ScalarFastEnv(fast=True))
 
 
 def test_stock_path_is_highway_envs_own_highway() -> None:
