@@ -157,7 +157,8 @@ class VectorRoad(FastRoad):
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self._layout: tuple[RoadNetwork, StraightRoad | None] | None = None
-        self._vetted: dict[int, Vehicle] = {}
+        self._split_memo: tuple[tuple[int, ...], tuple[list[int], list[int]] | None] | None = None
+        self._split_vehicles: tuple[Vehicle, ...] = ()
 
     # -- applicability ------------------------------------------------------------------------------------
 
@@ -168,26 +169,30 @@ class VectorRoad(FastRoad):
         return self._layout[1]
 
     def _split(self) -> tuple[list[int], list[int]] | None:
-        """(rows of IDM vehicles, rows of self-contained vehicles), or None when the vector path does not apply."""
+        """(rows of IDM vehicles, rows of self-contained vehicles), or None when the vector path does not apply.
+
+        Memoised per sequence of vehicle objects, which the memo keeps alive so that their ids stay theirs (a
+        vehicle's class does not change; instance constants are read the first time the road sees the list)."""
         if not self._shortcuts_apply() or self.record_history:
             return None
-        idm, other = [], []
-        vetted = self._vetted
+        key = tuple(map(id, self.vehicles))
+        if self._split_memo is not None and self._split_memo[0] == key:
+            return self._split_memo[1]
+        idm: list[int] = []
+        other: list[int] = []
+        split: tuple[list[int], list[int]] | None = (idm, other)
         for row, vehicle in enumerate(self.vehicles):
             kind = type(vehicle)
-            if kind is IDMVehicle:
-                if vetted.get(id(vehicle)) is not vehicle:
-                    if not _CLASS_CONSTANTS.isdisjoint(vars(vehicle)):
-                        return None
-                    vetted[id(vehicle)] = vehicle
-                if vehicle.route:
-                    return None
+            if kind is IDMVehicle and _CLASS_CONSTANTS.isdisjoint(vars(vehicle)):
                 idm.append(row)
             elif kind in SELF_CONTAINED:
                 other.append(row)
             else:
-                return None
-        return idm, other
+                split = None
+                break
+        self._split_memo = (key, split)
+        self._split_vehicles = tuple(self.vehicles)
+        return split
 
     # -- Road.act -------------------------------------------------------------------------------------------
 
@@ -199,14 +204,18 @@ class VectorRoad(FastRoad):
             super().act()
             return
         idm_rows, other_rows = split
-        traffic = _Traffic.gather(self.vehicles, road)
-        if traffic is None or _reaches_lane_end(traffic, idm_rows, road):
+        vehicles = self.vehicles
+        if any(vehicles[row].route for row in idm_rows):
             super().act()
             return
-        vehicles = self.vehicles
+        traffic = _Traffic.gather(vehicles, road)
+        rows = np.array(idm_rows, dtype=np.intp)
+        if traffic is None or traffic.reaches_lane_end(rows[~traffic.crashed[rows]], road):
+            super().act()
+            return
         for row in other_rows:
             vehicles[row].act()
-        _Decisions(traffic, road, np.array(idm_rows, dtype=np.intp), vehicles).apply()
+        _Decisions(traffic, road, rows, vehicles).apply()
 
     # -- Road.step ------------------------------------------------------------------------------------------
 
@@ -234,8 +243,6 @@ class VectorRoad(FastRoad):
 class _Traffic:
     """Every vehicle's state as arrays, row = position in the road's list."""
 
-    x: Array
-    y: Array
     heading: Array
     speed: Array
     lane: Array  # lane number k
@@ -252,46 +259,54 @@ class _Traffic:
 
     @classmethod
     def gather(cls, vehicles: list[Vehicle], road: StraightRoad) -> _Traffic | None:
-        lane_of = road.lane_of
+        lane_of, lanes = road.lane_of, road.lanes
         try:
-            lane = np.array([lane_of[v.lane_index] for v in vehicles], dtype=np.intp)
-            target = np.array([lane_of[v.target_lane_index] for v in vehicles], dtype=np.intp)
+            lane = [lane_of[v.lane_index] for v in vehicles]
+            target = [lane_of[v.target_lane_index] for v in vehicles]
         except (KeyError, TypeError, AttributeError):
             return None
-        if any(v.lane is not road.lanes[k] for v, k in zip(vehicles, lane.tolist(), strict=True)):
+        if any(v.lane is not lanes[k] for v, k in zip(vehicles, lane, strict=True)):
             return None
         position = np.array([v.position for v in vehicles], dtype=np.float64)
         if position.shape != (len(vehicles), 2) or not np.isfinite(position).all():
             return None
-        x, y = position[:, 0].copy(), position[:, 1].copy()
-        heading = np.array([v.heading for v in vehicles], dtype=np.float64)
-        speed = np.array([v.speed for v in vehicles], dtype=np.float64)
-        s, r = road.coordinates(x, y)
+        default_delta = IDMVehicle.DELTA
+        scalars = np.array(
+            [
+                (
+                    v.heading,
+                    v.speed,
+                    getattr(v, "target_speed", 0),
+                    getattr(v, "DELTA", default_delta),
+                    getattr(v, "timer", 0.0),
+                    v.crashed,
+                    getattr(v, "enable_lane_change", False),
+                )
+                for v in vehicles
+            ],
+            dtype=np.float64,
+        )
+        heading = scalars[:, 0].copy()
+        s, r = road.coordinates(position[:, 0].copy(), position[:, 1].copy())
         return cls(
-            x=x,
-            y=y,
             heading=heading,
-            speed=speed,
-            lane=lane,
-            target=target,
-            target_speed=np.array([getattr(v, "target_speed", 0) for v in vehicles], dtype=np.float64),
-            delta=np.array([getattr(v, "DELTA", IDMVehicle.DELTA) for v in vehicles], dtype=np.float64),
-            timer=np.array([getattr(v, "timer", 0.0) for v in vehicles], dtype=np.float64),
-            crashed=np.array([v.crashed for v in vehicles], dtype=bool),
-            lane_change=np.array([getattr(v, "enable_lane_change", False) for v in vehicles], dtype=bool),
+            speed=scalars[:, 1].copy(),
+            lane=np.array(lane, dtype=np.intp),
+            target=np.array(target, dtype=np.intp),
+            target_speed=scalars[:, 2].copy(),
+            delta=scalars[:, 3].copy(),
+            timer=scalars[:, 4].copy(),
+            crashed=scalars[:, 5] != 0,
+            lane_change=scalars[:, 6] != 0,
             s=s,
             r=r,
             cos=exactmath.cos(heading),
             sin=exactmath.sin(heading),
         )
 
-
-def _reaches_lane_end(traffic: _Traffic, rows: list[int], road: StraightRoad) -> bool:
-    """Whether an IDM vehicle that acts is past its target lane's end (``follow_road`` may draw a lane)."""
-    rows_array = np.array(rows, dtype=np.intp)
-    active = rows_array[~traffic.crashed[rows_array]]
-    s_target = traffic.s[active, traffic.target[active]]
-    return bool(np.any(s_target > road.length - road.vehicle_length / 2))
+    def reaches_lane_end(self, rows: Array, road: StraightRoad) -> bool:
+        """Whether a vehicle of ``rows`` is past its target lane's end (``follow_road`` would pick a next lane)."""
+        return bool(np.any(self.s[rows, self.target[rows]] > road.length - road.vehicle_length / 2))
 
 
 # -- vector forms of stock helpers --------------------------------------------------------------------------
@@ -299,8 +314,8 @@ def _reaches_lane_end(traffic: _Traffic, rows: list[int], road: StraightRoad) ->
 
 def _clip(x: Array, low: float, high: float) -> Array:
     """``np.clip`` of each scalar, with its tie and NaN rules (see :func:`backend.envs.scalarclip.scalar_clip`)."""
-    low_bounded = np.where(low > x, low, x)
-    return np.where(high < low_bounded, high, low_bounded)
+    low_bounded = np.where(x < low, low, x)
+    return np.where(low_bounded > high, high, low_bounded)
 
 
 def _not_zero(x: Array, eps: float = 1e-2) -> Array:
@@ -312,11 +327,6 @@ def _wrap_to_pi(x: Array) -> Array:
     """``highway_env.utils.wrap_to_pi`` of each element."""
     shifted = x + np.pi
     return exactmath.remainder(shifted, np.full(shifted.shape, 2 * np.pi)) - np.pi
-
-
-def _dot_heading(a0: Array, a1: Array, cos: Array, sin: Array) -> Array:
-    """``np.dot([a0, a1], [cos, sin])`` per element."""
-    return exactmath.dot2(np.stack((a0, a1), axis=1), np.stack((cos, sin), axis=1))
 
 
 # -- Road.act for the IDM vehicles ----------------------------------------------------------------------------
@@ -331,20 +341,25 @@ class _Decisions:
         self.vehicles = vehicles
         self.rows = idm_rows[~traffic.crashed[idm_rows]]  # crashed IDM vehicles do not act
         self.n = len(vehicles)
-        self.members = (np.abs(traffic.r) <= road.width / 2 + 1) & (
-            (-road.vehicle_length <= traffic.s) & (traffic.s < road.length + road.vehicle_length)
+        s, r = traffic.s, traffic.r
+        self.members = (np.abs(r) <= road.width / 2 + 1) & (
+            (s >= -road.vehicle_length) & (s < road.length + road.vehicle_length)
         )
-        self.front, self.rear = _neighbours(traffic.s, self.members)
-        velocity_x = traffic.speed * traffic.cos
-        velocity_y = traffic.speed * traffic.sin
-        self.vx, self.vy = velocity_x, velocity_y
+        self.front, self.rear = _neighbours(s, self.members)
+        self.vx = traffic.speed * traffic.cos
+        self.vy = traffic.speed * traffic.sin
 
     # the stock formulas, over arrays of (ego, front) pairs ------------------------------------------------
 
     def desired_gap(self, ego: Array, front: Array) -> Array:
         """``IDMVehicle.desired_gap(ego, front)`` per pair (projected)."""
         t = self.t
-        dv = _dot_heading(self.vx[ego] - self.vx[front], self.vy[ego] - self.vy[front], t.cos[ego], t.sin[ego])
+        relative = np.empty((ego.size, 2))
+        np.subtract(self.vx[ego], self.vx[front], out=relative[:, 0])
+        np.subtract(self.vy[ego], self.vy[front], out=relative[:, 1])
+        direction = np.empty((ego.size, 2))
+        direction[:, 0], direction[:, 1] = t.cos[ego], t.sin[ego]
+        dv = exactmath.dot2(relative, direction)
         ab = -IDMVehicle.COMFORT_ACC_MAX * IDMVehicle.COMFORT_ACC_MIN
         speed = t.speed[ego]
         return IDMVehicle.DISTANCE_WANTED + speed * IDMVehicle.TIME_WANTED + speed * dv / (2 * np.sqrt(ab))
@@ -368,23 +383,35 @@ class _Decisions:
     # decisions -----------------------------------------------------------------------------------------------
 
     def apply(self) -> None:
-        t, rows = self.t, self.rows
-        lane, target = t.lane, t.target.copy()
+        """Lane decisions in list order, then each acting vehicle's command (``IDMVehicle.act``)."""
+        t, rows, n, lanes = self.t, self.rows, self.n, len(self.road.lanes)
+        lane, target = t.lane, t.target
         changers = rows[t.lane_change[rows]]
         ongoing = changers[lane[changers] != target[changers]]
         deciders = changers[(lane[changers] == target[changers]) & (t.timer[changers] > IDMVehicle.LANE_CHANGE_DELAY)]
-        choice = self.mobil_choices(deciders)
+
+        # every acceleration this sub-step needs, in one batch: each vehicle behind its front vehicle on every
+        # lane (IDM on the current and target lane; MOBIL's self_a and self_pred_a), then MOBIL's other terms
+        mobil = _MobilCandidates(self, deciders)
+        own_ego = np.repeat(np.arange(n), lanes)
+        accelerations = self.acceleration(
+            np.concatenate([own_ego, mobil.egos]),
+            np.concatenate([self.front.ravel(), mobil.fronts]),
+            np.concatenate([t.delta[own_ego], mobil.deltas]),
+        )
+        behind_front = accelerations[: n * lanes].reshape(n, lanes)
+        choice = mobil.choices(behind_front, accelerations[n * lanes :])
         blockers = self.abort_candidates(ongoing)
 
         live = target.tolist()
-        lanes = lane.tolist()
+        lanes_now = lane.tolist()
         vehicles, indices = self.vehicles, self.road.indices
         choice_of = dict(zip(deciders.tolist(), choice.tolist(), strict=True))
         for row in changers.tolist():
-            if lanes[row] != live[row]:
+            if lanes_now[row] != live[row]:
                 goal = live[row]
                 if any(live[v] == goal for v in blockers.get(row, ())):
-                    live[row] = lanes[row]
+                    live[row] = lanes_now[row]
                     vehicles[row].target_lane_index = vehicles[row].lane_index
             elif row in choice_of:
                 vehicles[row].timer = 0
@@ -392,9 +419,13 @@ class _Decisions:
                 if chosen >= 0:
                     live[row] = chosen
                     vehicles[row].target_lane_index = indices[chosen]
-        target = np.array(live, dtype=np.intp)
-        steering = self.steering(rows, target[rows])
-        acceleration = self.idm(rows, target[rows])
+        final = np.array(live, dtype=np.intp)[rows]
+        steering = self.steering(rows, final)
+        own = lane[rows]
+        current, on_target = behind_front[rows, own], behind_front[rows, final]
+        # min(current, on_target) during a lane change, then the clip
+        acceleration = np.where((own != final) & (on_target < current), on_target, current)
+        acceleration = list(_clip(acceleration, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX))
         for row, steer, accelerate in zip(rows.tolist(), steering, acceleration, strict=True):
             vehicles[row].action = {"steering": steer, "acceleration": accelerate}
 
@@ -415,136 +446,132 @@ class _Decisions:
         # every vehicle on this road is a ControlledVehicle (IDMVehicle or SELF_CONTAINED)
         return {row: np.flatnonzero(hits).tolist() for row, hits in zip(ongoing.tolist(), close, strict=True)}
 
-    def mobil_choices(self, deciders: Array) -> Array:
-        """The lane each decider's MOBIL picks (the last acceptable side lane, left then right), -1 for none."""
-        choice = np.full(deciders.size, -1, dtype=np.intp)
-        if deciders.size == 0:
-            return choice
-        t, road = self.t, self.road
-        k_max = len(road.lanes) - 1
-        for offset in (-1, 1):  # RoadNetwork.side_lanes order: left, then right
-            side = t.lane[deciders] + offset
-            exists = (side >= 0) & (side <= k_max)
-            ego = deciders[exists]
-            if ego.size == 0:
-                continue
-            lane = side[exists]
-            s, r = t.s[ego, lane], t.r[ego, lane]
-            reachable = (np.abs(r) <= 2 * road.width) & ((s >= 0) & (s < road.length + road.vehicle_length))
-            moving = ~(np.abs(t.speed[ego]) < 1)
-            new_preceding, new_following = self.front[ego, lane], self.rear[ego, lane]
-            own = t.lane[ego]
-            old_preceding, old_following = self.front[ego, own], self.rear[ego, own]
-            delta = t.delta[ego]
-            pairs = (
-                (new_following, new_preceding),
-                (new_following, ego),
-                (ego, new_preceding),
-                (ego, old_preceding),
-                (old_following, ego),
-                (old_following, old_preceding),
-            )
-            m = ego.size
-            a = self.acceleration(
-                np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs]), np.tile(delta, 6)
-            ).reshape(6, m)
-            new_following_a, new_following_pred_a, self_pred_a, self_a, old_following_a, old_following_pred_a = a
-            jerk = (
-                self_pred_a
-                - self_a
-                + IDMVehicle.POLITENESS
-                * (new_following_pred_a - new_following_a + old_following_pred_a - old_following_a)
-            )
-            safe = ~(new_following_pred_a < -IDMVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED)
-            gain = ~(jerk < IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN)
-            accept = reachable & moving & safe & gain
-            slot = np.flatnonzero(exists)[accept]
-            choice[slot] = lane[accept]
-        return choice
-
     # commands ----------------------------------------------------------------------------------------------
 
     def steering(self, rows: Array, target: Array) -> list:
-        """``ControlledVehicle.steering_control(target lane)``, then ``IDMVehicle.act``'s clip, per vehicle."""
+        """``ControlledVehicle.steering_control(target lane)``, then ``IDMVehicle.act``'s clip, per vehicle.
+
+        The lane heading ahead is the lane's heading: a straight lane's does not depend on the coordinate."""
         t = self.t
-        s, r = t.s[rows, target], t.r[rows, target]
+        lateral = t.r[rows, target]
         speed, heading = t.speed[rows], t.heading[rows]
-        del s  # the lane heading of a straight lane does not depend on the coordinate ahead
-        lane_future_heading = self.road.heading
-        lateral_speed_command = -IDMVehicle.KP_LATERAL * r
-        heading_command = exactmath.arcsin(_clip(lateral_speed_command / _not_zero(speed), -1, 1))
-        heading_ref = lane_future_heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
+        speed_not_zero = _not_zero(speed)
+        lateral_speed_command = -IDMVehicle.KP_LATERAL * lateral
+        heading_command = exactmath.arcsin(_clip(lateral_speed_command / speed_not_zero, -1, 1))
+        heading_ref = self.road.heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
         heading_rate_command = IDMVehicle.KP_HEADING * _wrap_to_pi(heading_ref - heading)
-        slip_angle = exactmath.arcsin(_clip(IDMVehicle.LENGTH / 2 / _not_zero(speed) * heading_rate_command, -1, 1))
+        slip_angle = exactmath.arcsin(_clip(IDMVehicle.LENGTH / 2 / speed_not_zero * heading_rate_command, -1, 1))
         steering_angle = exactmath.arctan(2 * exactmath.tan(slip_angle))
         limit = IDMVehicle.MAX_STEERING_ANGLE
-        steering_angle = _clip(_clip(steering_angle, -limit, limit), -limit, limit)
-        return list(steering_angle)
+        return list(_clip(_clip(steering_angle, -limit, limit), -limit, limit))
 
-    def idm(self, rows: Array, target: Array) -> list:
-        """``IDMVehicle.act``'s longitudinal command: IDM behind the front vehicle of the current lane and, during
-        a lane change, of the target lane too (the smaller), clipped."""
-        t = self.t
-        own = t.lane[rows]
-        changing = own != target
-        delta = t.delta[rows]
-        both = self.acceleration(
-            np.concatenate([rows, rows]),
-            np.concatenate([self.front[rows, own], self.front[rows, target]]),
-            np.concatenate([delta, delta]),
+
+class _MobilCandidates:
+    """MOBIL (``IDMVehicle.mobil``) for every decider and side lane: the accelerations it needs beyond each
+    vehicle's own behind its front vehicle, and the lane it picks (the last acceptable of left, right)."""
+
+    def __init__(self, decisions: _Decisions, deciders: Array) -> None:
+        t, road = decisions.t, decisions.road
+        self.deciders = deciders
+        lane = t.lane[deciders]
+        left, right = lane - 1, lane + 1
+        has = np.concatenate([left >= 0, right < len(road.lanes)])  # RoadNetwork.side_lanes order: left, right
+        egos = np.concatenate([deciders, deciders])[has]
+        sides = np.concatenate([left, right])[has]
+        own = t.lane[egos]
+        self.has, self.egos_, self.sides, self.own = has, egos, sides, own
+        self.new_preceding, self.new_following = decisions.front[egos, sides], decisions.rear[egos, sides]
+        self.old_preceding, self.old_following = decisions.front[egos, own], decisions.rear[egos, own]
+        s, r = t.s[egos, sides], t.r[egos, sides]
+        reachable = (np.abs(r) <= 2 * road.width) & ((s >= 0) & (s < road.length + road.vehicle_length))
+        self.eligible = reachable & ~(np.abs(t.speed[egos]) < 1)
+        # (new_following behind new_preceding), (new_following behind ego), (old_following behind ego),
+        # (old_following behind old_preceding), each with the decider's DELTA
+        self.egos = np.concatenate([self.new_following, self.new_following, self.old_following, self.old_following])
+        self.fronts = np.concatenate([self.new_preceding, egos, egos, self.old_preceding])
+        self.deltas = np.tile(t.delta[egos], 4)
+
+    def choices(self, behind_front: Array, extra: Array) -> Array:
+        """The chosen lane of each decider, -1 for none."""
+        egos, m = self.egos_, self.egos_.size
+        choice = np.full(self.deciders.size, -1, dtype=np.intp)
+        if m == 0:
+            return choice
+        new_following_a, new_following_pred_a, old_following_a, old_following_pred_a = extra.reshape(4, m)
+        self_pred_a = behind_front[egos, self.sides]
+        self_a = behind_front[egos, self.own]
+        jerk = (
+            self_pred_a
+            - self_a
+            + IDMVehicle.POLITENESS * (new_following_pred_a - new_following_a + old_following_pred_a - old_following_a)
         )
-        current, on_target = both[: rows.size], both[rows.size :]
-        acceleration = np.where(changing & (on_target < current), on_target, current)
-        return list(_clip(acceleration, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX))
+        accept = (
+            self.eligible
+            & ~(new_following_pred_a < -IDMVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED)
+            & ~(jerk < IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN)
+        )
+        slot = np.concatenate([np.arange(self.deciders.size)] * 2)[self.has]
+        lefts = int(self.has[: self.deciders.size].sum())
+        for part in (slice(0, lefts), slice(lefts, m)):  # right is decided after left, and wins
+            chosen = accept[part]
+            choice[slot[part][chosen]] = self.sides[part][chosen]
+        return choice
 
 
 def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
     """Front and rear vehicle (row, -1 for none) of every vehicle on every lane, with the stock tie rules.
 
-    ``s[i, k]`` is vehicle i's coordinate on lane k, which is both its query coordinate and, when it is a
-    member of lane k, its key there; so a query meets the querying vehicle only in the run of keys equal to
-    its own coordinate, never among the smaller ones.
+    All lanes are searched at once: every coordinate is replaced by its rank among all coordinates (equal
+    coordinates, equal ranks), so (lane, rank) is one exact integer key. ``s[i, k]`` is vehicle i's
+    coordinate on lane k, which is both its query and, when it is a member of lane k, its key there; so a
+    query meets the querying vehicle only in the run of keys equal to its own, never among the smaller ones.
     """
     n, lanes = s.shape
-    front = np.full((n, lanes), -1, dtype=np.intp)
-    rear = np.full((n, lanes), -1, dtype=np.intp)
-    rows = np.arange(n)
-    for k in range(lanes):
-        on_lane = np.flatnonzero(members[:, k])
-        m = on_lane.size
-        if m == 0:
-            continue
-        keys = s[on_lane, k]
-        order = np.argsort(keys, kind="stable")  # stable: equal keys stay in list order
-        sorted_keys, who = keys[order], on_lane[order]
-        starts_run = np.empty(m, dtype=bool)
-        starts_run[0] = True
-        np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=starts_run[1:])
-        run_starts = np.flatnonzero(starts_run)
-        run_ends = np.append(run_starts[1:] - 1, m - 1)
-        run = np.cumsum(starts_run) - 1
-        run_first, run_last = run_starts[run], run_ends[run]
+    flat = s.T.ravel()  # lane-major: entry k * n + i
+    by_value = np.argsort(flat)
+    ordered = flat[by_value]
+    distinct = np.empty(flat.size, dtype=np.intp)
+    distinct[0] = 0
+    np.cumsum(ordered[1:] != ordered[:-1], out=distinct[1:])
+    key = np.empty(flat.size, dtype=np.intp)
+    key[by_value] = distinct
+    key += np.repeat(np.arange(lanes) * flat.size, n)
 
-        query = s[:, k]
-        at = np.searchsorted(sorted_keys, query, side="left")  # first key >= query: the start of a run
-        has_rear = at > 0
-        rear[has_rear, k] = who[run_first[at[has_rear] - 1]]
+    member_at = np.flatnonzero(members.T.ravel())  # by lane, then list order
+    m = member_at.size
+    if m == 0:
+        none = np.full((n, lanes), -1, dtype=np.intp)
+        return none, none.copy()
+    member_keys = key[member_at]
+    order = np.argsort(member_keys, kind="stable")  # stable: equal keys stay in list order
+    sorted_keys = member_keys[order]
+    who = member_at[order] % n
+    lane_of = member_at[order] // n
+    starts_run = np.empty(m, dtype=bool)
+    starts_run[0] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=starts_run[1:])
+    run_starts = np.flatnonzero(starts_run)
+    run_ends = np.append(run_starts[1:] - 1, m - 1)
+    run = np.cumsum(starts_run) - 1
+    run_first, run_last = run_starts[run], run_ends[run]
 
-        has_front = at < m
-        last = run_last[np.minimum(at, m - 1)]
-        candidate = np.where(has_front, who[last], -1)
-        itself = has_front & (candidate == rows)
-        if itself.any():
-            same_run = itself & (last > at)  # another vehicle shares the run: the one before, in list order
-            candidate[same_run] = who[last[same_run] - 1]
-            alone = itself & ~same_run
-            following = last[alone] + 1
-            beyond = following < m
-            replacement = np.full(following.size, -1, dtype=np.intp)
-            replacement[beyond] = who[run_last[following[beyond]]]
-            candidate[alone] = replacement
-        front[:, k] = candidate
-    return front, rear
+    query_lane = np.repeat(np.arange(lanes), n)
+    query_row = np.tile(np.arange(n), lanes)
+    at = np.searchsorted(sorted_keys, key, side="left")  # first key >= the query: the start of a run
+    below = np.maximum(at - 1, 0)
+    rear = np.where((at > 0) & (lane_of[below] == query_lane), who[run_first[below]], -1)
+    here = np.minimum(at, m - 1)
+    last = run_last[here]
+    front = np.where((at < m) & (lane_of[here] == query_lane), who[last], -1)
+    itself = front == query_row
+    if itself.any():
+        same_run = itself & (last > here)  # another vehicle shares the run: the one before, in list order
+        front[same_run] = who[last[same_run] - 1]
+        alone = np.flatnonzero(itself & ~same_run)  # the next run on the same lane, if any
+        following = np.minimum(last[alone] + 1, m - 1)
+        beyond = (last[alone] + 1 < m) & (lane_of[following] == query_lane[alone])
+        front[alone] = np.where(beyond, who[run_last[following]], -1)
+    return front.reshape(lanes, n).T.copy(), rear.reshape(lanes, n).T.copy()
 
 
 # -- Road.step for the IDM vehicles -----------------------------------------------------------------------------
@@ -552,11 +579,23 @@ def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
 
 def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float) -> None:
     """``IDMVehicle.step(dt)`` of every vehicle: clip the command, bicycle model, closest lane (stock order)."""
-    speed = np.array([v.speed for v in vehicles], dtype=np.float64)
-    heading = np.array([v.heading for v in vehicles], dtype=np.float64)
-    crashed = np.array([v.crashed for v in vehicles], dtype=bool)
-    steering = np.array([v.action["steering"] for v in vehicles], dtype=np.float64)
-    command = np.array([v.action["acceleration"] for v in vehicles], dtype=np.float64)
+    state = np.array(
+        [
+            (
+                v.position[0],
+                v.position[1],
+                v.speed,
+                v.heading,
+                v.crashed,
+                v.action["steering"],
+                v.action["acceleration"],
+            )
+            for v in vehicles
+        ],
+        dtype=np.float64,
+    )
+    x, y, speed, heading, crashed, steering, command = state.T
+    crashed = crashed != 0
     # Vehicle.clip_actions
     steering = np.where(crashed, 0.0, steering)
     command = np.where(crashed, -1.0 * speed, command)
@@ -569,52 +608,93 @@ def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float) -> None:
     # Vehicle.step
     beta = exactmath.arctan(1 / 2 * exactmath.tan(steering))
     course = heading + beta
-    dx = speed * exactmath.cos(course) * dt
-    dy = speed * exactmath.sin(course) * dt
-    turn = speed * exactmath.sin(beta) / (IDMVehicle.LENGTH / 2) * dt
-    gain = command * dt
-    for v, steer, accelerate, step_x, step_y, rotation, speed_gain in zip(
-        vehicles, steering.tolist(), command.tolist(), dx.tolist(), dy.tolist(), list(turn), gain.tolist(), strict=True
+    new_x = x + speed * exactmath.cos(course) * dt
+    new_y = y + speed * exactmath.sin(course) * dt
+    impacts = [(row, v.impact) for row, v in enumerate(vehicles) if v.impact is not None]
+    for row, impact in impacts:
+        new_x[row] += impact[0]
+        new_y[row] += impact[1]
+    new_heading = heading + speed * exactmath.sin(beta) / (IDMVehicle.LENGTH / 2) * dt
+    new_speed = speed + command * dt
+    found = _closest_lanes(new_x, new_y, new_heading, road)
+    closest: list[int | None] = [None] * len(vehicles) if found is None else list(found)
+    indices, lanes = road.indices, road.lanes
+    for v, steer, accelerate, px, py, h, sp, k in zip(
+        vehicles,
+        steering.tolist(),
+        command.tolist(),
+        new_x.tolist(),
+        new_y.tolist(),
+        list(new_heading),
+        new_speed.tolist(),
+        closest,
+        strict=True,
     ):
         v.timer += dt
         v.action["steering"] = steer
         v.action["acceleration"] = accelerate
         position = v.position
-        position[0] += step_x
-        position[1] += step_y
-        if v.impact is not None:
-            position += v.impact
-            v.crashed = True
-            v.impact = None
-        v.heading += rotation
-        v.speed += speed_gain
-    _closest_lanes(vehicles, road)
+        position[0] = px
+        position[1] = py
+        v.heading = h
+        v.speed = sp
+        if k is None:
+            v.on_state_update()
+        else:
+            v.lane_index = indices[k]
+            v.lane = lanes[k]
+    for row, _ in impacts:
+        vehicles[row].crashed = True
+        vehicles[row].impact = None
 
 
-def _closest_lanes(vehicles: list[Vehicle], road: StraightRoad) -> None:
-    """``Vehicle.on_state_update``: each vehicle's lane is the closest in position and heading (first minimum)."""
-    position = np.array([v.position for v in vehicles], dtype=np.float64)
-    heading = np.array([v.heading for v in vehicles], dtype=np.float64)
-    s, r = road.coordinates(position[:, 0].copy(), position[:, 1].copy())
+def _closest_lanes(x: Array, y: Array, heading: Array, road: StraightRoad) -> list[int] | None:
+    """``Vehicle.on_state_update``'s lane of each vehicle: the closest in position and heading (first minimum),
+    as :class:`~backend.envs.fastroad.FastRoadNetwork` computes it; None when a distance is NaN."""
+    s, r = road.coordinates(x, y)
     angle = np.abs(_wrap_to_pi(heading - road.heading))
     beyond = s - road.length
     before = 0.0 - s
     distance = np.abs(r) + np.where(beyond < 0, 0.0, beyond) + np.where(before < 0, 0.0, before) + 1.0 * angle[:, None]
     if np.isnan(distance).any():
-        for v in vehicles:
-            v.on_state_update()
-        return
-    closest = np.argmin(distance, axis=1).tolist()
-    indices, lanes = road.indices, road.lanes
-    for v, k in zip(vehicles, closest, strict=True):
-        v.lane_index = indices[k]
-        v.lane = lanes[k]
+        return None
+    return np.argmin(distance, axis=1).tolist()
+
+
+# -- collisions ---------------------------------------------------------------------------------------------
+
+#: [m] a pair whose rectangles (the first one swept by the relative displacement of a sub-step) are this far
+#: apart along an edge normal of the first is left out: stock's own rounding is some 1e-10 m at these distances
+SEPARATION_MARGIN = 1e-6
 
 
 def checked_pairs(vehicles: list[Vehicle], dt: float) -> list[tuple[int, int]]:
-    """:func:`~backend.envs.fastroad.candidate_pairs` less the pairs where neither vehicle checks collisions
-    (``handle_collisions`` returns at once on those)."""
+    """The pairs (i < j), in lexicographic order, on which ``handle_collisions`` may do anything.
+
+    :func:`~backend.envs.fastroad.candidate_pairs`, less the pairs where neither vehicle checks collisions, less
+    the pairs that the separating-axis test of ``utils.are_polygons_intersecting`` provably separates, both now
+    and after the relative displacement, along an edge normal of the first vehicle's rectangle, by more than
+    :data:`SEPARATION_MARGIN` (then stock finds ``intersecting`` and ``will_intersect`` both false and the call
+    changes nothing). Cars side by side on adjacent lanes are such pairs.
+    """
     checks = [v.check_collisions for v in vehicles]
     if not any(checks):
         return []
-    return [(i, j) for i, j in candidate_pairs(vehicles, dt) if checks[i] or checks[j]]
+    pairs = [(i, j) for i, j in candidate_pairs(vehicles, dt) if checks[i] or checks[j]]
+    if not pairs:
+        return pairs
+    first = [vehicles[i] for i, _ in pairs]
+    second = [vehicles[j] for _, j in pairs]
+    a = np.array([(v.position[0], v.position[1], v.heading, v.speed, v.LENGTH, v.WIDTH) for v in first])
+    b = np.array([(v.position[0], v.position[1], v.heading, v.speed, v.LENGTH, v.WIDTH) for v in second])
+    cos_a, sin_a, cos_b, sin_b = np.cos(a[:, 2]), np.sin(a[:, 2]), np.cos(b[:, 2]), np.sin(b[:, 2])
+    relative = (a[:, 3:4] * np.stack([cos_a, sin_a], 1) - b[:, 3:4] * np.stack([cos_b, sin_b], 1)) * dt
+    separated = np.zeros(len(pairs), dtype=bool)
+    for axis_x, axis_y, half_a in ((cos_a, sin_a, a[:, 4] / 2), (-sin_a, cos_a, a[:, 5] / 2)):
+        centre_gap = np.abs((b[:, 0] - a[:, 0]) * axis_x + (b[:, 1] - a[:, 1]) * axis_y)
+        half_b = b[:, 4] / 2 * np.abs(cos_b * axis_x + sin_b * axis_y) + b[:, 5] / 2 * np.abs(
+            -sin_b * axis_x + cos_b * axis_y
+        )
+        sweep = np.abs(relative[:, 0] * axis_x + relative[:, 1] * axis_y)
+        separated |= centre_gap - half_a - half_b - sweep > SEPARATION_MARGIN
+    return [pair for pair, skip in zip(pairs, separated.tolist(), strict=True) if not skip]
