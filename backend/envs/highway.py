@@ -22,10 +22,11 @@ remembered (the original prototype never updated it, so it charged every FASTER/
 
 ``fast=True`` installs :class:`~backend.envs.vectorroad.VectorRoad` (the IDM vehicles of a sub-step decided
 and moved over arrays, on top of :class:`~backend.envs.fastroad.FastRoad`'s shortcuts) and lets the vehicles clip
-scalars with :mod:`~backend.envs.scalarclip`; all equal stock highway-env bit for bit. ``fast=False`` keeps the
-stock ``Road`` and ``np.clip``. :attr:`InterjectHighwayEnv.FAST_ROAD` names the road ``fast=True`` installs (the
-benchmark and the tests set it to ``FastRoad`` to compare the two fast roads). Frames of all 15 sub-steps of a
-step are captured when ``capture_frames=True`` (with ``render_mode="rgb_array"``);
+scalars with :mod:`~backend.envs.scalarclip` and observes with
+:class:`~backend.envs.fastobs.FastKinematicObservation`; all equal stock highway-env bit for bit. ``fast=False``
+keeps the stock ``Road``, ``np.clip`` and observation. :attr:`InterjectHighwayEnv.FAST_ROAD` names the road
+``fast=True`` installs (the benchmark and the tests set it to ``FastRoad`` to compare the two fast roads).
+Frames of all 15 sub-steps of a step are captured when ``capture_frames=True`` (with ``render_mode="rgb_array"``);
 :meth:`~InterjectHighwayEnv.snapshot`, :meth:`~InterjectHighwayEnv.restore` and
 :meth:`~InterjectHighwayEnv.preview` serve query previews, and :func:`replay` rebuilds an episode from (seed, actions).
 """
@@ -42,11 +43,13 @@ import numpy as np
 from gymnasium.envs.registration import register, registry
 from highway_env import utils
 from highway_env.envs.common.graphics import EnvViewer
+from highway_env.envs.common.observation import KinematicObservation, ObservationType
 from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.road import Road, RoadNetwork
 
 from backend.envs import lanegraphics, scalarclip
 from backend.envs.errors import EnvError, SnapshotError
+from backend.envs.fastobs import FastKinematicObservation
 from backend.envs.fastroad import FastRoad
 from backend.envs.frames import ensure_offscreen_video, grab_frame
 from backend.envs.tasks import (
@@ -152,9 +155,12 @@ class InterjectHighwayEnv(HighwayEnv):
 
     #: the road ``fast=True`` installs; ``FastRoad`` (the scalar fast road) in the benchmark's comparison
     FAST_ROAD: type[FastRoad] = VectorRoad
+    #: whether ``fast=True`` also installs the fast observation (the benchmark's "fast road before" has not)
+    FAST_OBSERVATION = True
 
     # highway-env is untyped: the attributes of its env this class reassigns, as they are
     observation_space: gym.spaces.Box
+    observation_type: ObservationType
     viewer: EnvViewer | None
 
     def __init__(
@@ -228,6 +234,8 @@ class InterjectHighwayEnv(HighwayEnv):
         clipped, and a bounded space is what gymnasium's checker (and SB3) expect."""
         super().define_spaces()
         obs_config = self.config["observation"]
+        if self.fast and self.FAST_OBSERVATION and type(self.observation_type) is KinematicObservation:
+            self.observation_type = FastKinematicObservation(self, **obs_config)
         if obs_config.get("normalize", True) and obs_config.get("clip", True):
             shape = self.observation_space.shape
             self.observation_space = gym.spaces.Box(low=-1.0, high=1.0, shape=shape, dtype=np.float32)
