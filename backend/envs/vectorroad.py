@@ -1,0 +1,700 @@
+"""An exact vectorised road: every IDM vehicle of a sub-step decided and moved together, over numpy arrays.
+
+:class:`~backend.envs.fastroad.FastRoad` keeps highway-env's per-vehicle Python (IDM, MOBIL, the steering and
+speed controller, the kinematic bicycle) and removes only its O(n^2) searches; with ~51 vehicles that Python is
+nearly all of a policy step. :class:`VectorRoad` computes the same numbers for all ``IDMVehicle`` s of a
+sub-step at once and writes them back into the vehicles, so everything that reads a vehicle (observations,
+rewards, drawing, snapshots) sees what stock highway-env would have left there.
+
+How one sub-step is reproduced (``Road.act`` then ``Road.step``):
+
+* **Neighbours.** Positions do not move while vehicles decide, so each lane's members (``on_lane`` with a
+  1 m margin) are sorted once by (longitudinal coordinate, list position); the front vehicle of a query is the
+  *last* in list order of the first run of equal coordinates ``>= s`` (skipping the querying vehicle itself),
+  the rear one the *first* of the last run ``< s``: the tie rules of the stock loop.
+* **Order.** A vehicle's decision reads other vehicles' positions, speeds, headings, lanes and target speeds,
+  which no decision changes, and, in one place, their *target lanes*: a vehicle in the middle of a lane change
+  aborts it if a vehicle already heading for the same lane is within its desired gap, and targets of vehicles
+  earlier in the list are the ones they chose this sub-step. Everything is computed vectorised; then one short
+  Python pass over the vehicles, in list order, applies the lane decisions (MOBIL's choice, or the abort
+  against the live targets), so the order dependence is the stock one.
+* **Arithmetic.** Each expression is the stock expression operand for operand (the same association, Python's
+  ``max``/``min`` tie rules as ``np.where`` on the same comparison, ``np.clip`` of a scalar as
+  :func:`~backend.envs.scalarclip.scalar_clip`'s two comparisons, ``np.power(x, 2)`` as ``x * x`` as numpy does
+  it, the deciding vehicle's own ``DELTA`` in every IDM term it evaluates, as stock does). Basic IEEE
+  operations on arrays round exactly as on scalars. The transcendental functions and the 2-vector dot product
+  go through :mod:`backend.envs.exactmath`, which uses the array call only where, on this CPU, it equals the
+  scalar call numpy makes in stock highway-env, and otherwise ``math`` or numpy per element.
+* **Lane coordinates.** On a lane along the x axis stock ``np.dot(position - start, direction)`` is
+  ``dx * 1.0 + dy * 0.0``: both products are exact, so whatever order or fusing the dot uses, the result is
+  ``dx`` unless every term is a zero (likewise the lateral coordinate is ``dy`` unless ``dy`` is ``-0.0``). Those
+  rare elements (and non-finite ones) are computed by the stock ``local_coordinates``.
+* **Random draws.** A sub-step of IDM vehicles draws no random number unless a vehicle reaches the end of its
+  lane (``follow_road``); then, as for anything else the vector path does not cover (other vehicle classes,
+  routes, several roads, recorded histories, road objects), the whole sub-step takes the scalar path of
+  :class:`FastRoad`, so the draws happen in the stock order.
+
+Not vectorised, on purpose: the ego vehicle (``MDPVehicle``/``ControlledVehicle``, whose ``act`` reads only
+itself) acts and steps through its own stock methods, and collisions are the stock ``handle_collisions`` on the
+pairs that a broad phase keeps (only pairs with a vehicle that checks collisions can do anything).
+``tests/envs/test_vectorroad.py`` compares every vehicle after every sub-step with stock highway-env.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
+
+from backend.envs import exactmath
+from backend.envs.fastroad import CachedStraightLane, FastRoad, candidate_pairs
+
+if TYPE_CHECKING:
+    from highway_env.road.road import LaneIndex, RoadNetwork
+    from highway_env.vehicle.kinematics import Vehicle
+
+#: vehicle classes whose ``act`` reads only the vehicle itself: they act and step on their own stock methods
+SELF_CONTAINED = (MDPVehicle, ControlledVehicle)
+
+#: IDMVehicle class attributes the vector path reads from the class; an instance that overrides one goes scalar
+_CLASS_CONSTANTS = frozenset(
+    {
+        "ACC_MAX",
+        "COMFORT_ACC_MAX",
+        "COMFORT_ACC_MIN",
+        "DISTANCE_WANTED",
+        "TIME_WANTED",
+        "POLITENESS",
+        "LANE_CHANGE_MIN_ACC_GAIN",
+        "LANE_CHANGE_MAX_BRAKING_IMPOSED",
+        "LANE_CHANGE_DELAY",
+        "TAU_PURSUIT",
+        "KP_LATERAL",
+        "KP_HEADING",
+        "MAX_STEERING_ANGLE",
+        "LENGTH",
+        "MAX_SPEED",
+        "MIN_SPEED",
+    }
+)
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class StraightRoad:
+    """One road of parallel lanes along the x axis: what the vector path needs to know about the network."""
+
+    lanes: tuple[CachedStraightLane, ...]
+    indices: tuple[LaneIndex, ...]
+    lane_of: dict[LaneIndex, int]
+    x0: Array  # (K,) lane start x [m]
+    y0: Array  # (K,) lane start y [m]
+    length: float  # [m], every lane
+    width: float  # [m], every lane
+    heading: float  # [rad], every lane (0.0)
+    speed_limit: float  # [m/s], every lane
+    vehicle_length: float  # the lanes' VEHICLE_LENGTH [m]
+
+    @classmethod
+    def of(cls, network: RoadNetwork) -> StraightRoad | None:
+        """The road, or None when the network is anything else (several roads, other lanes, unequal lanes)."""
+        if len(network.graph) != 1:
+            return None
+        ((start, lanes_by_end),) = network.graph.items()
+        if len(lanes_by_end) != 1:
+            return None
+        ((end, lanes),) = lanes_by_end.items()
+        if not lanes or any(type(lane) is not CachedStraightLane or not lane._along_x for lane in lanes):
+            return None
+        first = lanes[0]
+        same = all(
+            lane.length == first.length
+            and lane.width == first.width
+            and lane.heading == first.heading
+            and lane.speed_limit == first.speed_limit
+            and lane.VEHICLE_LENGTH == first.VEHICLE_LENGTH
+            and not lane.forbidden
+            for lane in lanes
+        )
+        if not same or first.speed_limit is None:
+            return None
+        indices = tuple((start, end, k) for k in range(len(lanes)))
+        return cls(
+            lanes=tuple(lanes),
+            indices=indices,
+            lane_of={index: k for k, index in enumerate(indices)},
+            x0=np.array([lane.start[0] for lane in lanes], dtype=np.float64),
+            y0=np.array([lane.start[1] for lane in lanes], dtype=np.float64),
+            length=first.length,
+            width=first.width,
+            heading=first.heading,
+            speed_limit=first.speed_limit,
+            vehicle_length=first.VEHICLE_LENGTH,
+        )
+
+    def coordinates(self, x: Array, y: Array) -> tuple[Array, Array]:
+        """Stock ``local_coordinates`` of every (x[i], y[i]) on every lane: (s, r), each (n, K)."""
+        s = x[:, None] - self.x0[None, :]
+        r = y[:, None] - self.y0[None, :]
+        odd = (s == 0.0) | ((r == 0.0) & np.signbit(r)) | ~np.isfinite(s) | ~np.isfinite(r)
+        if odd.any():
+            for i, k in zip(*np.nonzero(odd), strict=True):
+                s[i, k], r[i, k] = self.lanes[k].local_coordinates(np.array([x[i], y[i]]))
+        return s, r
+
+
+class VectorRoad(FastRoad):
+    """A drop-in ``Road`` whose sub-steps equal stock highway-env's bit for bit, computed over arrays.
+
+    Installed by :class:`~backend.envs.highway.InterjectHighwayEnv` when ``fast=True``; whatever the vector path
+    does not cover falls back to :class:`~backend.envs.fastroad.FastRoad` (module docstring).
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._layout: tuple[RoadNetwork, StraightRoad | None] | None = None
+        self._split_memo: tuple[tuple[int, ...], tuple[list[int], list[int]] | None] | None = None
+        self._split_vehicles: tuple[Vehicle, ...] = ()
+
+    # -- applicability ------------------------------------------------------------------------------------
+
+    def straight_road(self) -> StraightRoad | None:
+        """The network as a :class:`StraightRoad` (memoised per network object), or None."""
+        if self._layout is None or self._layout[0] is not self.network:
+            self._layout = (self.network, StraightRoad.of(self.network))
+        return self._layout[1]
+
+    def _split(self) -> tuple[list[int], list[int]] | None:
+        """(rows of IDM vehicles, rows of self-contained vehicles), or None when the vector path does not apply.
+
+        Memoised per sequence of vehicle objects, which the memo keeps alive so that their ids stay theirs (a
+        vehicle's class does not change; instance constants are read the first time the road sees the list)."""
+        if not self._shortcuts_apply() or self.record_history:
+            return None
+        key = tuple(map(id, self.vehicles))
+        if self._split_memo is not None and self._split_memo[0] == key:
+            return self._split_memo[1]
+        idm: list[int] = []
+        other: list[int] = []
+        split: tuple[list[int], list[int]] | None = (idm, other)
+        for row, vehicle in enumerate(self.vehicles):
+            kind = type(vehicle)
+            if kind is IDMVehicle and _CLASS_CONSTANTS.isdisjoint(vars(vehicle)):
+                idm.append(row)
+            elif kind in SELF_CONTAINED:
+                other.append(row)
+            else:
+                split = None
+                break
+        self._split_memo = (key, split)
+        self._split_vehicles = tuple(self.vehicles)
+        return split
+
+    # -- Road.act -------------------------------------------------------------------------------------------
+
+    def act(self) -> None:
+        """Every vehicle's decision, the IDM vehicles' all at once (module docstring)."""
+        split = self._split()
+        road = self.straight_road() if split is not None else None
+        if split is None or road is None or not split[0]:
+            super().act()
+            return
+        idm_rows, other_rows = split
+        vehicles = self.vehicles
+        if any(vehicles[row].route for row in idm_rows):
+            super().act()
+            return
+        traffic = _Traffic.gather(vehicles, road)
+        rows = np.array(idm_rows, dtype=np.intp)
+        if traffic is None or traffic.reaches_lane_end(rows[~traffic.crashed[rows]], road):
+            super().act()
+            return
+        for row in other_rows:
+            vehicles[row].act()
+        _Decisions(traffic, road, rows, vehicles).apply()
+
+    # -- Road.step ------------------------------------------------------------------------------------------
+
+    def step(self, dt: float) -> None:
+        """Stock dynamics for every vehicle (the IDM vehicles' over arrays), then the stock collision checks."""
+        split = self._split()
+        road = self.straight_road() if split is not None else None
+        if split is None or road is None or not split[0]:
+            super().step(dt)
+            return
+        self.clear_coordinate_caches()
+        idm_rows, other_rows = split
+        vehicles = self.vehicles
+        for row in other_rows:
+            vehicles[row].step(dt)
+        _step_idm([vehicles[row] for row in idm_rows], road, dt)
+        for i, j in checked_pairs(vehicles, dt):
+            vehicles[i].handle_collisions(vehicles[j], dt)
+
+
+# -- state ------------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Traffic:
+    """Every vehicle's state as arrays, row = position in the road's list."""
+
+    heading: Array
+    speed: Array
+    lane: Array  # lane number k
+    target: Array  # target lane number k
+    target_speed: Array
+    delta: Array
+    timer: Array
+    crashed: Array
+    lane_change: Array  # enable_lane_change
+    s: Array  # (n, K) longitudinal coordinate on every lane
+    r: Array  # (n, K) lateral coordinate on every lane
+    cos: Array
+    sin: Array
+
+    @classmethod
+    def gather(cls, vehicles: list[Vehicle], road: StraightRoad) -> _Traffic | None:
+        lane_of, lanes = road.lane_of, road.lanes
+        try:
+            lane = [lane_of[v.lane_index] for v in vehicles]
+            target = [lane_of[v.target_lane_index] for v in vehicles]
+        except (KeyError, TypeError, AttributeError):
+            return None
+        if any(v.lane is not lanes[k] for v, k in zip(vehicles, lane, strict=True)):
+            return None
+        position = np.array([v.position for v in vehicles], dtype=np.float64)
+        if position.shape != (len(vehicles), 2) or not np.isfinite(position).all():
+            return None
+        default_delta = IDMVehicle.DELTA
+        scalars = np.array(
+            [
+                (
+                    v.heading,
+                    v.speed,
+                    getattr(v, "target_speed", 0),
+                    getattr(v, "DELTA", default_delta),
+                    getattr(v, "timer", 0.0),
+                    v.crashed,
+                    getattr(v, "enable_lane_change", False),
+                )
+                for v in vehicles
+            ],
+            dtype=np.float64,
+        )
+        heading = scalars[:, 0].copy()
+        s, r = road.coordinates(position[:, 0].copy(), position[:, 1].copy())
+        return cls(
+            heading=heading,
+            speed=scalars[:, 1].copy(),
+            lane=np.array(lane, dtype=np.intp),
+            target=np.array(target, dtype=np.intp),
+            target_speed=scalars[:, 2].copy(),
+            delta=scalars[:, 3].copy(),
+            timer=scalars[:, 4].copy(),
+            crashed=scalars[:, 5] != 0,
+            lane_change=scalars[:, 6] != 0,
+            s=s,
+            r=r,
+            cos=exactmath.cos(heading),
+            sin=exactmath.sin(heading),
+        )
+
+    def reaches_lane_end(self, rows: Array, road: StraightRoad) -> bool:
+        """Whether a vehicle of ``rows`` is past its target lane's end (``follow_road`` would pick a next lane)."""
+        return bool(np.any(self.s[rows, self.target[rows]] > road.length - road.vehicle_length / 2))
+
+
+# -- vector forms of stock helpers --------------------------------------------------------------------------
+
+
+def _clip(x: Array, low: float, high: float) -> Array:
+    """``np.clip`` of each scalar, with its tie and NaN rules (see :func:`backend.envs.scalarclip.scalar_clip`)."""
+    low_bounded = np.where(x < low, low, x)
+    return np.where(low_bounded > high, high, low_bounded)
+
+
+def _not_zero(x: Array, eps: float = 1e-2) -> Array:
+    """``highway_env.utils.not_zero`` of each element."""
+    return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
+
+
+def _wrap_to_pi(x: Array) -> Array:
+    """``highway_env.utils.wrap_to_pi`` of each element."""
+    shifted = x + np.pi
+    return exactmath.remainder(shifted, np.full(shifted.shape, 2 * np.pi)) - np.pi
+
+
+# -- Road.act for the IDM vehicles ----------------------------------------------------------------------------
+
+
+class _Decisions:
+    """One sub-step's IDM/MOBIL decisions and controller commands for the IDM vehicles (``IDMVehicle.act``)."""
+
+    def __init__(self, traffic: _Traffic, road: StraightRoad, idm_rows: Array, vehicles: list[Vehicle]) -> None:
+        self.t = traffic
+        self.road = road
+        self.vehicles = vehicles
+        self.rows = idm_rows[~traffic.crashed[idm_rows]]  # crashed IDM vehicles do not act
+        self.n = len(vehicles)
+        s, r = traffic.s, traffic.r
+        self.members = (np.abs(r) <= road.width / 2 + 1) & (
+            (s >= -road.vehicle_length) & (s < road.length + road.vehicle_length)
+        )
+        self.front, self.rear = _neighbours(s, self.members)
+        self.vx = traffic.speed * traffic.cos
+        self.vy = traffic.speed * traffic.sin
+
+    # the stock formulas, over arrays of (ego, front) pairs ------------------------------------------------
+
+    def desired_gap(self, ego: Array, front: Array) -> Array:
+        """``IDMVehicle.desired_gap(ego, front)`` per pair (projected)."""
+        t = self.t
+        relative = np.empty((ego.size, 2))
+        np.subtract(self.vx[ego], self.vx[front], out=relative[:, 0])
+        np.subtract(self.vy[ego], self.vy[front], out=relative[:, 1])
+        direction = np.empty((ego.size, 2))
+        direction[:, 0], direction[:, 1] = t.cos[ego], t.sin[ego]
+        dv = exactmath.dot2(relative, direction)
+        ab = -IDMVehicle.COMFORT_ACC_MAX * IDMVehicle.COMFORT_ACC_MIN
+        speed = t.speed[ego]
+        return IDMVehicle.DISTANCE_WANTED + speed * IDMVehicle.TIME_WANTED + speed * dv / (2 * np.sqrt(ab))
+
+    def acceleration(self, ego: Array, front: Array, delta: Array) -> Array:
+        """``IDMVehicle.acceleration(ego, front)`` per pair, with the deciding vehicle's ``DELTA``; -1: no vehicle."""
+        t = self.t
+        has_ego, has_front = ego >= 0, front >= 0
+        e = np.where(has_ego, ego, 0)
+        f = np.where(has_front, front, 0)
+        target_speed = _clip(t.target_speed[e], 0, self.road.speed_limit)
+        speed = t.speed[e]
+        ratio = np.where(speed < 0, 0.0, speed) / np.abs(_not_zero(target_speed))
+        acceleration = IDMVehicle.COMFORT_ACC_MAX * (1 - exactmath.power(ratio, delta))
+        lane = t.lane[e]
+        distance = t.s[f, lane] - t.s[e, lane]
+        quotient = self.desired_gap(e, f) / _not_zero(distance)
+        with_front = acceleration - IDMVehicle.COMFORT_ACC_MAX * (quotient * quotient)
+        return np.where(has_ego, np.where(has_front, with_front, acceleration), 0.0)
+
+    # decisions -----------------------------------------------------------------------------------------------
+
+    def apply(self) -> None:
+        """Lane decisions in list order, then each acting vehicle's command (``IDMVehicle.act``)."""
+        t, rows, n, lanes = self.t, self.rows, self.n, len(self.road.lanes)
+        lane, target = t.lane, t.target
+        changers = rows[t.lane_change[rows]]
+        ongoing = changers[lane[changers] != target[changers]]
+        deciders = changers[(lane[changers] == target[changers]) & (t.timer[changers] > IDMVehicle.LANE_CHANGE_DELAY)]
+
+        # every acceleration this sub-step needs, in one batch: each vehicle behind its front vehicle on every
+        # lane (IDM on the current and target lane; MOBIL's self_a and self_pred_a), then MOBIL's other terms
+        mobil = _MobilCandidates(self, deciders)
+        own_ego = np.repeat(np.arange(n), lanes)
+        accelerations = self.acceleration(
+            np.concatenate([own_ego, mobil.egos]),
+            np.concatenate([self.front.ravel(), mobil.fronts]),
+            np.concatenate([t.delta[own_ego], mobil.deltas]),
+        )
+        behind_front = accelerations[: n * lanes].reshape(n, lanes)
+        choice = mobil.choices(behind_front, accelerations[n * lanes :])
+        blockers = self.abort_candidates(ongoing)
+
+        live = target.tolist()
+        lanes_now = lane.tolist()
+        vehicles, indices = self.vehicles, self.road.indices
+        choice_of = dict(zip(deciders.tolist(), choice.tolist(), strict=True))
+        for row in changers.tolist():
+            if lanes_now[row] != live[row]:
+                goal = live[row]
+                if any(live[v] == goal for v in blockers.get(row, ())):
+                    live[row] = lanes_now[row]
+                    vehicles[row].target_lane_index = vehicles[row].lane_index
+            elif row in choice_of:
+                vehicles[row].timer = 0
+                chosen = choice_of[row]
+                if chosen >= 0:
+                    live[row] = chosen
+                    vehicles[row].target_lane_index = indices[chosen]
+        final = np.array(live, dtype=np.intp)[rows]
+        steering = self.steering(rows, final)
+        own = lane[rows]
+        current, on_target = behind_front[rows, own], behind_front[rows, final]
+        # min(current, on_target) during a lane change, then the clip
+        acceleration = np.where((own != final) & (on_target < current), on_target, current)
+        acceleration = list(_clip(acceleration, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX))
+        for row, steer, accelerate in zip(rows.tolist(), steering, acceleration, strict=True):
+            vehicles[row].action = {"steering": steer, "acceleration": accelerate}
+
+    def abort_candidates(self, ongoing: Array) -> dict[int, list[int]]:
+        """For each vehicle changing lane: the vehicles within its desired gap that would make it abort, were
+        they heading for its target lane (``change_lane_policy``; the target test is done in list order)."""
+        if ongoing.size == 0:
+            return {}
+        t, n = self.t, self.n
+        ego = np.repeat(ongoing, n)
+        other = np.tile(np.arange(n), ongoing.size)
+        lane = t.lane[ego]
+        distance = t.s[other, lane] - t.s[ego, lane]
+        gap = self.desired_gap(ego, other)
+        close = ((other != ego) & (t.lane[other] != t.target[ego]) & (distance > 0) & (distance < gap)).reshape(
+            ongoing.size, n
+        )
+        # every vehicle on this road is a ControlledVehicle (IDMVehicle or SELF_CONTAINED)
+        return {row: np.flatnonzero(hits).tolist() for row, hits in zip(ongoing.tolist(), close, strict=True)}
+
+    # commands ----------------------------------------------------------------------------------------------
+
+    def steering(self, rows: Array, target: Array) -> list:
+        """``ControlledVehicle.steering_control(target lane)``, then ``IDMVehicle.act``'s clip, per vehicle.
+
+        The lane heading ahead is the lane's heading: a straight lane's does not depend on the coordinate."""
+        t = self.t
+        lateral = t.r[rows, target]
+        speed, heading = t.speed[rows], t.heading[rows]
+        speed_not_zero = _not_zero(speed)
+        lateral_speed_command = -IDMVehicle.KP_LATERAL * lateral
+        heading_command = exactmath.arcsin(_clip(lateral_speed_command / speed_not_zero, -1, 1))
+        heading_ref = self.road.heading + _clip(heading_command, -np.pi / 4, np.pi / 4)
+        heading_rate_command = IDMVehicle.KP_HEADING * _wrap_to_pi(heading_ref - heading)
+        slip_angle = exactmath.arcsin(_clip(IDMVehicle.LENGTH / 2 / speed_not_zero * heading_rate_command, -1, 1))
+        steering_angle = exactmath.arctan(2 * exactmath.tan(slip_angle))
+        limit = IDMVehicle.MAX_STEERING_ANGLE
+        return list(_clip(_clip(steering_angle, -limit, limit), -limit, limit))
+
+
+class _MobilCandidates:
+    """MOBIL (``IDMVehicle.mobil``) for every decider and side lane: the accelerations it needs beyond each
+    vehicle's own behind its front vehicle, and the lane it picks (the last acceptable of left, right)."""
+
+    def __init__(self, decisions: _Decisions, deciders: Array) -> None:
+        t, road = decisions.t, decisions.road
+        self.deciders = deciders
+        lane = t.lane[deciders]
+        left, right = lane - 1, lane + 1
+        has = np.concatenate([left >= 0, right < len(road.lanes)])  # RoadNetwork.side_lanes order: left, right
+        egos = np.concatenate([deciders, deciders])[has]
+        sides = np.concatenate([left, right])[has]
+        own = t.lane[egos]
+        self.has, self.egos_, self.sides, self.own = has, egos, sides, own
+        self.new_preceding, self.new_following = decisions.front[egos, sides], decisions.rear[egos, sides]
+        self.old_preceding, self.old_following = decisions.front[egos, own], decisions.rear[egos, own]
+        s, r = t.s[egos, sides], t.r[egos, sides]
+        reachable = (np.abs(r) <= 2 * road.width) & ((s >= 0) & (s < road.length + road.vehicle_length))
+        self.eligible = reachable & ~(np.abs(t.speed[egos]) < 1)
+        # (new_following behind new_preceding), (new_following behind ego), (old_following behind ego),
+        # (old_following behind old_preceding), each with the decider's DELTA
+        self.egos = np.concatenate([self.new_following, self.new_following, self.old_following, self.old_following])
+        self.fronts = np.concatenate([self.new_preceding, egos, egos, self.old_preceding])
+        self.deltas = np.tile(t.delta[egos], 4)
+
+    def choices(self, behind_front: Array, extra: Array) -> Array:
+        """The chosen lane of each decider, -1 for none."""
+        egos, m = self.egos_, self.egos_.size
+        choice = np.full(self.deciders.size, -1, dtype=np.intp)
+        if m == 0:
+            return choice
+        new_following_a, new_following_pred_a, old_following_a, old_following_pred_a = extra.reshape(4, m)
+        self_pred_a = behind_front[egos, self.sides]
+        self_a = behind_front[egos, self.own]
+        jerk = (
+            self_pred_a
+            - self_a
+            + IDMVehicle.POLITENESS * (new_following_pred_a - new_following_a + old_following_pred_a - old_following_a)
+        )
+        accept = (
+            self.eligible
+            & ~(new_following_pred_a < -IDMVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED)
+            & ~(jerk < IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN)
+        )
+        slot = np.concatenate([np.arange(self.deciders.size)] * 2)[self.has]
+        lefts = int(self.has[: self.deciders.size].sum())
+        for part in (slice(0, lefts), slice(lefts, m)):  # right is decided after left, and wins
+            chosen = accept[part]
+            choice[slot[part][chosen]] = self.sides[part][chosen]
+        return choice
+
+
+def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
+    """Front and rear vehicle (row, -1 for none) of every vehicle on every lane, with the stock tie rules.
+
+    All lanes are searched at once: every coordinate is replaced by its rank among all coordinates (equal
+    coordinates, equal ranks), so (lane, rank) is one exact integer key. ``s[i, k]`` is vehicle i's
+    coordinate on lane k, which is both its query and, when it is a member of lane k, its key there; so a
+    query meets the querying vehicle only in the run of keys equal to its own, never among the smaller ones.
+    """
+    n, lanes = s.shape
+    flat = s.T.ravel()  # lane-major: entry k * n + i
+    by_value = np.argsort(flat)
+    ordered = flat[by_value]
+    distinct = np.empty(flat.size, dtype=np.intp)
+    distinct[0] = 0
+    np.cumsum(ordered[1:] != ordered[:-1], out=distinct[1:])
+    key = np.empty(flat.size, dtype=np.intp)
+    key[by_value] = distinct
+    key += np.repeat(np.arange(lanes) * flat.size, n)
+
+    member_at = np.flatnonzero(members.T.ravel())  # by lane, then list order
+    m = member_at.size
+    if m == 0:
+        none = np.full((n, lanes), -1, dtype=np.intp)
+        return none, none.copy()
+    member_keys = key[member_at]
+    order = np.argsort(member_keys, kind="stable")  # stable: equal keys stay in list order
+    sorted_keys = member_keys[order]
+    who = member_at[order] % n
+    lane_of = member_at[order] // n
+    starts_run = np.empty(m, dtype=bool)
+    starts_run[0] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=starts_run[1:])
+    run_starts = np.flatnonzero(starts_run)
+    run_ends = np.append(run_starts[1:] - 1, m - 1)
+    run = np.cumsum(starts_run) - 1
+    run_first, run_last = run_starts[run], run_ends[run]
+
+    query_lane = np.repeat(np.arange(lanes), n)
+    query_row = np.tile(np.arange(n), lanes)
+    at = np.searchsorted(sorted_keys, key, side="left")  # first key >= the query: the start of a run
+    below = np.maximum(at - 1, 0)
+    rear = np.where((at > 0) & (lane_of[below] == query_lane), who[run_first[below]], -1)
+    here = np.minimum(at, m - 1)
+    last = run_last[here]
+    front = np.where((at < m) & (lane_of[here] == query_lane), who[last], -1)
+    itself = front == query_row
+    if itself.any():
+        same_run = itself & (last > here)  # another vehicle shares the run: the one before, in list order
+        front[same_run] = who[last[same_run] - 1]
+        alone = np.flatnonzero(itself & ~same_run)  # the next run on the same lane, if any
+        following = np.minimum(last[alone] + 1, m - 1)
+        beyond = (last[alone] + 1 < m) & (lane_of[following] == query_lane[alone])
+        front[alone] = np.where(beyond, who[run_last[following]], -1)
+    return front.reshape(lanes, n).T.copy(), rear.reshape(lanes, n).T.copy()
+
+
+# -- Road.step for the IDM vehicles -----------------------------------------------------------------------------
+
+
+def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float) -> None:
+    """``IDMVehicle.step(dt)`` of every vehicle: clip the command, bicycle model, closest lane (stock order)."""
+    state = np.array(
+        [
+            (
+                v.position[0],
+                v.position[1],
+                v.speed,
+                v.heading,
+                v.crashed,
+                v.action["steering"],
+                v.action["acceleration"],
+            )
+            for v in vehicles
+        ],
+        dtype=np.float64,
+    )
+    x, y, speed, heading, crashed, steering, command = state.T
+    crashed = crashed != 0
+    # Vehicle.clip_actions
+    steering = np.where(crashed, 0.0, steering)
+    command = np.where(crashed, -1.0 * speed, command)
+    too_fast = speed > IDMVehicle.MAX_SPEED
+    too_slow = ~too_fast & (speed < IDMVehicle.MIN_SPEED)
+    bound_fast = 1.0 * (IDMVehicle.MAX_SPEED - speed)
+    bound_slow = 1.0 * (IDMVehicle.MIN_SPEED - speed)
+    command = np.where(too_fast & (bound_fast < command), bound_fast, command)
+    command = np.where(too_slow & (bound_slow > command), bound_slow, command)
+    # Vehicle.step
+    beta = exactmath.arctan(1 / 2 * exactmath.tan(steering))
+    course = heading + beta
+    new_x = x + speed * exactmath.cos(course) * dt
+    new_y = y + speed * exactmath.sin(course) * dt
+    impacts = [(row, v.impact) for row, v in enumerate(vehicles) if v.impact is not None]
+    for row, impact in impacts:
+        new_x[row] += impact[0]
+        new_y[row] += impact[1]
+    new_heading = heading + speed * exactmath.sin(beta) / (IDMVehicle.LENGTH / 2) * dt
+    new_speed = speed + command * dt
+    found = _closest_lanes(new_x, new_y, new_heading, road)
+    closest: list[int | None] = [None] * len(vehicles) if found is None else list(found)
+    indices, lanes = road.indices, road.lanes
+    for v, steer, accelerate, px, py, h, sp, k in zip(
+        vehicles,
+        steering.tolist(),
+        command.tolist(),
+        new_x.tolist(),
+        new_y.tolist(),
+        list(new_heading),
+        new_speed.tolist(),
+        closest,
+        strict=True,
+    ):
+        v.timer += dt
+        v.action["steering"] = steer
+        v.action["acceleration"] = accelerate
+        position = v.position
+        position[0] = px
+        position[1] = py
+        v.heading = h
+        v.speed = sp
+        if k is None:
+            v.on_state_update()
+        else:
+            v.lane_index = indices[k]
+            v.lane = lanes[k]
+    for row, _ in impacts:
+        vehicles[row].crashed = True
+        vehicles[row].impact = None
+
+
+def _closest_lanes(x: Array, y: Array, heading: Array, road: StraightRoad) -> list[int] | None:
+    """``Vehicle.on_state_update``'s lane of each vehicle: the closest in position and heading (first minimum),
+    as :class:`~backend.envs.fastroad.FastRoadNetwork` computes it; None when a distance is NaN."""
+    s, r = road.coordinates(x, y)
+    angle = np.abs(_wrap_to_pi(heading - road.heading))
+    beyond = s - road.length
+    before = 0.0 - s
+    distance = np.abs(r) + np.where(beyond < 0, 0.0, beyond) + np.where(before < 0, 0.0, before) + 1.0 * angle[:, None]
+    if np.isnan(distance).any():
+        return None
+    return np.argmin(distance, axis=1).tolist()
+
+
+# -- collisions ---------------------------------------------------------------------------------------------
+
+#: [m] a pair whose rectangles (the first one swept by the relative displacement of a sub-step) are this far
+#: apart along an edge normal of the first is left out: stock's own rounding is some 1e-10 m at these distances
+SEPARATION_MARGIN = 1e-6
+
+
+def checked_pairs(vehicles: list[Vehicle], dt: float) -> list[tuple[int, int]]:
+    """The pairs (i < j), in lexicographic order, on which ``handle_collisions`` may do anything.
+
+    :func:`~backend.envs.fastroad.candidate_pairs`, less the pairs where neither vehicle checks collisions, less
+    the pairs that the separating-axis test of ``utils.are_polygons_intersecting`` provably separates, both now
+    and after the relative displacement, along an edge normal of the first vehicle's rectangle, by more than
+    :data:`SEPARATION_MARGIN` (then stock finds ``intersecting`` and ``will_intersect`` both false and the call
+    changes nothing). Cars side by side on adjacent lanes are such pairs.
+    """
+    checks = [v.check_collisions for v in vehicles]
+    if not any(checks):
+        return []
+    pairs = [(i, j) for i, j in candidate_pairs(vehicles, dt) if checks[i] or checks[j]]
+    if not pairs:
+        return pairs
+    first = [vehicles[i] for i, _ in pairs]
+    second = [vehicles[j] for _, j in pairs]
+    a = np.array([(v.position[0], v.position[1], v.heading, v.speed, v.LENGTH, v.WIDTH) for v in first])
+    b = np.array([(v.position[0], v.position[1], v.heading, v.speed, v.LENGTH, v.WIDTH) for v in second])
+    cos_a, sin_a, cos_b, sin_b = np.cos(a[:, 2]), np.sin(a[:, 2]), np.cos(b[:, 2]), np.sin(b[:, 2])
+    relative = (a[:, 3:4] * np.stack([cos_a, sin_a], 1) - b[:, 3:4] * np.stack([cos_b, sin_b], 1)) * dt
+    separated = np.zeros(len(pairs), dtype=bool)
+    for axis_x, axis_y, half_a in ((cos_a, sin_a, a[:, 4] / 2), (-sin_a, cos_a, a[:, 5] / 2)):
+        centre_gap = np.abs((b[:, 0] - a[:, 0]) * axis_x + (b[:, 1] - a[:, 1]) * axis_y)
+        half_b = b[:, 4] / 2 * np.abs(cos_b * axis_x + sin_b * axis_y) + b[:, 5] / 2 * np.abs(
+            -sin_b * axis_x + cos_b * axis_y
+        )
+        sweep = np.abs(relative[:, 0] * axis_x + relative[:, 1] * axis_y)
+        separated |= centre_gap - half_a - half_b - sweep > SEPARATION_MARGIN
+    return [pair for pair, skip in zip(pairs, separated.tolist(), strict=True) if not skip]
