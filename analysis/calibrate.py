@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from analysis.sweeps.driving import DrivingPoint, DrivingSweepConfig, run_driving_point
-from backend.compute import run_jobs
+from backend.compute import Compute, run_jobs
 
 #: search brackets per method: (low, high, log-scale search)
 BRACKETS: dict[str, tuple[float, float, bool]] = {
@@ -127,9 +127,9 @@ def _calibrate_job(job: CalibrationJob) -> CalibrationResult:
     return calibrate_condition(*job)
 
 
-def calibrate_conditions(jobs: list[CalibrationJob], workers: int = 0) -> list[CalibrationResult]:
+def calibrate_conditions(jobs: list[CalibrationJob], compute: Compute | None = None) -> list[CalibrationResult]:
     """Every condition's calibration, conditions in parallel worker processes (0: one per core), in job order."""
-    return run_jobs(_calibrate_job, jobs, workers, desc="calibration")
+    return run_jobs(_calibrate_job, jobs, compute, desc="calibration")
 
 
 @dataclass(frozen=True)
@@ -153,7 +153,7 @@ def calibrate_study(
     iterations: int,
     tolerance: float,
     block_size: int,
-    workers: int = 0,
+    compute: Compute | None = None,
     bracket: tuple[float, float] | None = None,
 ) -> list[CalibrationResult]:
     """Calibrate a study's conditions to ``target`` queries per drive (``tolerance``: a fraction of it).
@@ -181,4 +181,4 @@ def calibrate_study(
     jobs = [
         (c.method, c.beta, target, condition_simulation(c), iterations, tolerance * target, bracket) for c in conditions
     ]
-    return calibrate_conditions(jobs, workers)
+    return calibrate_conditions(jobs, compute)

@@ -22,7 +22,7 @@ import typer
 
 from analysis.data import StudyData, load_study
 from analysis.metrics import stated_by_participant, stated_task, study_episodes, study_prior
-from backend.compute import run_jobs
+from backend.compute import Compute, ComputeSettings, run_jobs
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.tasks import DrivingTask
 from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior, read_manifest
@@ -43,7 +43,9 @@ def drive_known_task(job: tuple[Path, DrivingTask, int, float]) -> tuple[list[fl
     return trajectory.speeds.tolist(), trajectory.lanes.tolist()
 
 
-def known_task_metrics(data: StudyData, model_dir: Path = PRETRAINED_DIR, workers: int = 0) -> pd.DataFrame:
+def known_task_metrics(
+    data: StudyData, model_dir: Path = PRETRAINED_DIR, compute: Compute | None = None
+) -> pd.DataFrame:
     """One row per participant with a usable stated task: ``participant, priority, metric, value``."""
     sha = read_manifest(model_dir)["sha256"]
     ran_with = set(data["episodes"]["model_sha256"].dropna())
@@ -62,7 +64,7 @@ def known_task_metrics(data: StudyData, model_dir: Path = PRETRAINED_DIR, worker
         scenarios = sorted(set(zip(group["seed"].astype(int), group["duration_s"].astype(float), strict=True)))
         people.append((participant, task, preferences[participant]["priority"], len(scenarios)))
         jobs += [(model_dir, task, seed, duration) for seed, duration in scenarios]
-    drives = iter(run_jobs(drive_known_task, jobs, workers, desc="known-task drives"))
+    drives = iter(run_jobs(drive_known_task, jobs, compute, desc="known-task drives"))
     rows = []
     for participant, task, priority, count in people:
         speeds, lanes = [], []
@@ -85,9 +87,13 @@ def main(
     out: Annotated[Path, typer.Option(help="CSV file, one row per participant.")],
     model_dir: Annotated[Path, typer.Option(help="The network the study ran with.")] = PRETRAINED_DIR,
     workers: Annotated[int, typer.Option(help="Worker processes (0 = one per core).")] = 0,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Dask scheduler address (default: INTERJECT_SCHEDULER; unset: local).")
+    ] = None,
 ) -> None:
     """Write the known-task ceiling per participant and print its mean ± SE per metric."""
-    rows = known_task_metrics(load_study(db), model_dir, workers)
+    compute = ComputeSettings().compute(workers, scheduler)
+    rows = known_task_metrics(load_study(db), model_dir, compute)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows.to_csv(out, index=False, float_format="%.6f")
     for metric, values in rows.groupby("metric")["value"]:

@@ -38,12 +38,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
 from analysis.stats import compare_conditions
 from analysis.sweeps.driving import DrivingPoint, DrivingSweepConfig, block_persona, run_driving_points
 from analysis.table1 import TABLE1_COLUMNS
-from backend.compute import run_jobs
+from backend.compute import Compute, run_jobs
 
 ALPHA = 0.05
 TARGET_POWER = 0.8
@@ -119,11 +118,11 @@ def simulate_pool(
     pool: int,
     block: int,
     scenario_rows: int,
-    workers: int = 0,
+    compute: Compute | None = None,
 ) -> pd.DataFrame:
     """The pool's measures, long form (:data:`POOL_COLUMNS`); ``row`` is each participant's scenario-order row."""
     jobs = pool_jobs(simulation, conditions, pool, block)
-    points = run_driving_points(jobs, workers)
+    points = run_driving_points(jobs, compute)
     rows = []
     for condition, (config, _, _), point in zip(conditions, jobs, points, strict=True):
         for k in range(pool):
@@ -195,7 +194,7 @@ def power_table(
     replicates: int,
     seed: int = 0,
     alpha: float = ALPHA,
-    workers: int = 1,
+    compute: Compute | None = None,
 ) -> pd.DataFrame:
     """Per measure, pair and study size: the share of ``replicates`` drawn studies significant in each direction.
 
@@ -203,10 +202,7 @@ def power_table(
     (``a>b``, ``b>a`` or ``none``: the sign of the whole pool's rank-biserial), power_pool_direction.
     """
     jobs = [(pool, conditions, int(n), replicates, seed, alpha) for n in sizes]
-    if workers == 1:
-        parts = [_replicates(job) for job in tqdm(jobs, desc="power: study sizes", unit="size")]
-    else:
-        parts = run_jobs(_replicates, jobs, workers, desc="power: study sizes")
+    parts = run_jobs(_replicates, jobs, compute or Compute(workers=1), desc="power: study sizes")
     draws = pd.concat(parts, ignore_index=True)
     keys = ["metric", "condition_a", "condition_b", "n_participants"]
     table = (

@@ -39,6 +39,7 @@ from scipy import stats
 from analysis.compare import crash_interval
 from analysis.sweeps.driving import NEVER_QUERY, DrivingPoint, DrivingSweepConfig, run_driving_points
 from analysis.teacher import Teacher
+from backend.compute import Compute
 
 BETA_RATIOS = (0.5, 1.0, 2.0)
 MISTAKES = (0.0, 0.1, 0.2)
@@ -116,11 +117,11 @@ def robustness_table(
     conditions: list[Condition],
     teachers: list[Teacher],
     seed: int = 0,
-    workers: int = 0,
+    compute: Compute | None = None,
 ) -> pd.DataFrame:
     """Run every cell and tabulate it (module docstring); bootstrap draws from ``seed``."""
     jobs = robustness_jobs(simulation, conditions, teachers)
-    points = run_driving_points(jobs, workers)
+    points = run_driving_points(jobs, compute)
     reference, cells = points[0], points[1:]
     rng = np.random.default_rng(seed)
     rows = [cell_row(reference, reference, None, simulation.beta, rng)]

@@ -10,11 +10,15 @@
 - ``image`` tests run only with ``INTERJECT_IMAGE=1`` (``make image-test``: they need a Docker engine).
 
 A test belongs to a group by its marker (``get_closest_marker``), never by a name in its path.
+
+Commands that a test runs keep their job cache (``INTERJECT_JOB_CACHE_DIR``, docs/cluster.md) in a folder of
+the test session, never in the checkout's ``var/jobs``.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -34,6 +38,17 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         for item in items:
             if item.get_closest_marker(marker) is not None:
                 item.add_marker(skip)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _session_job_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    previous = os.environ.get("INTERJECT_JOB_CACHE_DIR")
+    os.environ["INTERJECT_JOB_CACHE_DIR"] = str(tmp_path_factory.mktemp("job-cache"))
+    yield
+    if previous is None:
+        del os.environ["INTERJECT_JOB_CACHE_DIR"]
+    else:
+        os.environ["INTERJECT_JOB_CACHE_DIR"] = previous
 
 
 @pytest.fixture

@@ -39,7 +39,7 @@ from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
 from analysis.sweeps.streams import episode_streams
 from analysis.teacher import Teacher
 from backend.agent import OnlineAgent
-from backend.compute import run_jobs
+from backend.compute import Compute, run_jobs
 from backend.envs.highway import InterjectHighwayEnv
 from backend.envs.scenarios import ScenarioOrder, ordered_seeds, shuffle_generator
 from backend.envs.tasks import DrivingTask, TaskPrior, encode_tasks, sample_task, sample_tasks
@@ -340,9 +340,11 @@ def _run_job(job: tuple[DrivingSweepConfig, str, float]) -> DrivingPoint:
     return run_driving_point(*job)
 
 
-def run_driving_points(jobs: list[tuple[DrivingSweepConfig, str, float]], workers: int = 0) -> list[DrivingPoint]:
-    """Run points in worker processes (``workers=0``: one per core), in job order, with a progress bar."""
-    return run_jobs(_run_job, jobs, workers, desc="driving sweep")
+def run_driving_points(
+    jobs: list[tuple[DrivingSweepConfig, str, float]], compute: Compute | None = None
+) -> list[DrivingPoint]:
+    """Run points on ``compute``'s engine (default: local processes, one per core), in job order."""
+    return run_jobs(_run_job, jobs, compute, desc="driving sweep")
 
 
 def never_query_point(points: list[DrivingPoint]) -> DrivingPoint | None:
@@ -386,13 +388,13 @@ def run_driving_sweep(
     grids: dict[str, tuple[float, ...]],
     out: Path,
     plot: Path | None = None,
-    workers: int = 0,
+    compute: Compute | None = None,
 ) -> list[DrivingPoint]:
     """The sweep over ``grids`` (method -> parameters): CSV, the per-episode table beside it (with the references
     of :mod:`analysis.compare`), and the Pareto plot if ``plot`` is given."""
     jobs = [(config, method, float(p)) for method, params in grids.items() for p in params]
     references = reference_jobs(config, [(method, param) for _, method, param in jobs])
-    everything = run_driving_points(jobs + references, workers)
+    everything = run_driving_points(jobs + references, compute)
     points = everything[: len(jobs)]
     write_driving_csv(points, out)
     write_episodes([p.point for p in everything], episodes_path(out))

@@ -20,7 +20,7 @@ from analysis.compare import KNOWN_TASK, episodes_path, reference_jobs, write_ep
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
 from analysis.sweeps.streams import episode_streams
 from backend.agent import OnlineAgent
-from backend.compute import run_jobs
+from backend.compute import Compute, run_jobs
 from backend.envs.gridworld import HORIZON, GridWorld, TabularQLibrary, value_iteration
 from backend.querying import ArgmaxHuman, BoltzmannHuman, RepeatRule, SimulatedExpert, make_discrete_strategy
 
@@ -140,9 +140,9 @@ def sweep_jobs(config: GridSweepConfig, every: int = 1) -> list[tuple[GridSweepC
     return [(config, method, float(p)) for method in METHODS for p in log_grid(*PAPER_GRIDS[method])[::every]]
 
 
-def run_points(jobs: list[tuple[GridSweepConfig, str, float]], workers: int = 0) -> list[SweepPoint]:
-    """Run points in worker processes (``workers=0``: one per core) with a progress bar, in job order."""
-    return run_jobs(_run_job, jobs, workers, desc="gridworld sweep")
+def run_points(jobs: list[tuple[GridSweepConfig, str, float]], compute: Compute | None = None) -> list[SweepPoint]:
+    """Run points on ``compute``'s engine (default: local processes, one per core), in job order."""
+    return run_jobs(_run_job, jobs, compute, desc="gridworld sweep")
 
 
 def write_csv(points: list[SweepPoint], out: Path) -> None:
@@ -165,13 +165,13 @@ def write_csv(points: list[SweepPoint], out: Path) -> None:
 
 
 def run_gridworld_sweep(
-    config: GridSweepConfig, out: Path, plot: Path | None = None, workers: int = 0, every: int = 1
+    config: GridSweepConfig, out: Path, plot: Path | None = None, compute: Compute | None = None, every: int = 1
 ) -> list[SweepPoint]:
     """The full sweep of one variant: CSV, the per-episode table beside it (with the references of
     :mod:`analysis.compare`), and the Pareto plot if ``plot`` is given."""
     jobs = sweep_jobs(config, every)
     references = reference_jobs(config, [(method, param) for _, method, param in jobs])
-    everything = run_points(jobs + references, workers)
+    everything = run_points(jobs + references, compute)
     points = everything[: len(jobs)]
     write_csv(points, out)
     write_episodes(everything, episodes_path(out))
@@ -194,7 +194,7 @@ def run_gridworld_demo(
         for name in ("empty", "maze", "rooms")
         for method, param in DEMO_SETTINGS
     ]
-    points = run_points(jobs, workers=0)
+    points = run_points(jobs)
     table = Table(title=f"GridWorld demo: {episodes} episodes per cell, {expert} expert, robot beta={beta:g}")
     for column in ("map", "method", "param", "queries / episode", "score (± SE)"):
         table.add_column(column)

@@ -27,7 +27,7 @@ from analysis.compare import KNOWN_TASK, NEVER_ASK, episodes_path, reference_job
 from analysis.pareto import EpisodeRow, SweepPoint, plot_frontiers
 from analysis.sweeps.streams import episode_streams
 from backend.agent import ContinuousAgent
-from backend.compute import run_jobs, use_one_thread
+from backend.compute import Compute, run_jobs, use_one_thread
 from backend.envs.pushing import PlanarPushEnv, goal_reached, sample_goals
 from backend.querying import (
     BoltzmannHuman,
@@ -174,9 +174,11 @@ def _run_star(job: tuple[PushingSweepConfig, str, float]) -> PushingPoint:
     return run_pushing_point(*job)
 
 
-def run_pushing_points(jobs: list[tuple[PushingSweepConfig, str, float]], workers: int = 0) -> list[PushingPoint]:
-    """Run points in worker processes (``workers=0``: one per core), in job order, with a progress bar."""
-    return run_jobs(_run_star, jobs, workers, desc="pushing sweep")
+def run_pushing_points(
+    jobs: list[tuple[PushingSweepConfig, str, float]], compute: Compute | None = None
+) -> list[PushingPoint]:
+    """Run points on ``compute``'s engine (default: local processes, one per core), in job order."""
+    return run_jobs(_run_star, jobs, compute, desc="pushing sweep")
 
 
 def write_pushing_csv(points: list[PushingPoint], out: Path) -> None:
@@ -205,12 +207,12 @@ def run_pushing_sweep(
     grids: dict[str, tuple[float, ...]],
     out: Path,
     plot: Path | None = None,
-    workers: int = 0,
+    compute: Compute | None = None,
 ) -> list[PushingPoint]:
     """The sweep over ``grids`` (method -> parameters): CSV, and the Pareto plot if ``plot`` is given."""
     jobs = [(config, method, float(p)) for method, params in grids.items() for p in params]
     references = reference_jobs(config, [(method, param) for _, method, param in jobs])
-    everything = run_pushing_points(jobs + references, workers)
+    everything = run_pushing_points(jobs + references, compute)
     points = everything[: len(jobs)]
     write_pushing_csv(points, out)
     write_episodes([p.point for p in everything], episodes_path(out))

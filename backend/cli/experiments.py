@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -11,6 +12,7 @@ import typer
 from backend.envs.tasks import DEFAULT_PRIOR
 
 if TYPE_CHECKING:
+    from backend.compute import Compute
     from models.driving.artifact import Role
 
 sweep_app = typer.Typer(help="Simulation sweeps with simulated experts (Pareto frontiers).", no_args_is_help=True)
@@ -45,6 +47,20 @@ DrivingExpert = Annotated[
     ),
 ]
 Workers = Annotated[int, typer.Option(help="Worker processes (0 = one per core).")]
+Scheduler = Annotated[
+    str | None,
+    typer.Option(
+        help="Run the jobs on this Dask scheduler (tcp://host:8786) instead of local processes; default: "
+        "INTERJECT_SCHEDULER (docs/cluster.md).",
+    ),
+]
+Cache = Annotated[
+    bool,
+    typer.Option(
+        help="Reuse the results of finished jobs from the job cache and store new ones, so a rerun computes only "
+        "what is missing (INTERJECT_JOB_CACHE_DIR, default var/jobs).",
+    ),
+]
 TeacherOption = Annotated[
     str,
     typer.Option(
@@ -52,6 +68,13 @@ TeacherOption = Annotated[
         "beta, mistake, myopia, indifference; e.g. 'model=people_q,beta=5,mistake=0.1'. Default: --expert's.",
     ),
 ]
+
+
+def compute_for(workers: int, scheduler: str | None, cache: bool) -> Compute:
+    """Where a command's jobs run: its options, else the settings (:class:`backend.compute.ComputeSettings`)."""
+    from backend.compute import ComputeSettings
+
+    return ComputeSettings().compute(workers, scheduler, cache)
 
 
 @sweep_app.command("gridworld")
@@ -69,12 +92,14 @@ def sweep_gridworld(
         int, typer.Option(help="Run every k-th parameter of each grid (a thinner sweep at a k-th of the cost).")
     ] = 1,
     workers: Workers = 0,
+    scheduler: Scheduler = None,
+    cache: Cache = True,
 ) -> None:
     """Run the paper's GridWorld parameter grids for EVOI, Uncertainty and Random."""
     from analysis.sweeps.gridworld import GridSweepConfig, run_gridworld_sweep
 
     config = GridSweepConfig(map_name=map_name, episodes=episodes, seed=seed, expert=expert, beta=beta)
-    run_gridworld_sweep(config, out=out, plot=plot, workers=workers, every=every)
+    run_gridworld_sweep(config, out=out, plot=plot, compute=compute_for(workers, scheduler, cache), every=every)
 
 
 def parse_grids(specs: list[str]) -> dict[str, tuple[float, ...]]:
@@ -103,6 +128,8 @@ def sweep_driving(
     expert: DrivingExpert = ExpertKind.q,
     teacher: TeacherOption = "",
     workers: Workers = 0,
+    scheduler: Scheduler = None,
+    cache: Cache = True,
 ) -> None:
     """The paper's driving simulation: EVOI, Uncertainty and Random with a simulated Boltzmann expert."""
     from analysis.sweeps.driving import PAPER_DRIVING_GRIDS, DrivingSweepConfig, expert_config, run_driving_sweep
@@ -125,7 +152,7 @@ def sweep_driving(
         **simulated,
     )
     grids = {**PAPER_DRIVING_GRIDS, **parse_grids(grid or [])}
-    run_driving_sweep(config, grids, out=out, plot=plot, workers=workers)
+    run_driving_sweep(config, grids, out=out, plot=plot, compute=compute_for(workers, scheduler, cache))
 
 
 @sweep_app.command("pushing")
@@ -143,6 +170,8 @@ def sweep_pushing(
         Path | None, typer.Option(help="Folder of the actor-critic (default: the shipped one).")
     ] = None,
     workers: Workers = 0,
+    scheduler: Scheduler = None,
+    cache: Cache = True,
 ) -> None:
     """The paper's block-pushing simulation: continuous EVOI, Uncertainty and Random, Boltzmann expert."""
     from analysis.sweeps.pushing import PAPER_PUSHING_GRIDS, PushingSweepConfig, run_pushing_sweep
@@ -158,7 +187,7 @@ def sweep_pushing(
         model_dir=model_dir or PRETRAINED_DIR,
     )
     grids = {**PAPER_PUSHING_GRIDS, **parse_grids(grid or [])}
-    run_pushing_sweep(config, grids, out=out, plot=plot, workers=workers)
+    run_pushing_sweep(config, grids, out=out, plot=plot, compute=compute_for(workers, scheduler, cache))
 
 
 @demo_app.command("gridworld")
@@ -272,6 +301,8 @@ def evaluate_driving(
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     write_manifest: Annotated[bool, typer.Option(help="Store the figures in the model's manifest.")] = False,
     workers: Workers = 0,
+    scheduler: Scheduler = None,
+    cache: Cache = True,
 ) -> None:
     """Greedy task-conditioned policy on held-out tasks: return, crashes, adherence, task specificity."""
     from models.driving.artifact import PRETRAINED_DIR
@@ -281,7 +312,7 @@ def evaluate_driving(
     config = EvaluationConfig(
         n_tasks=tasks, episodes_per_task=episodes_per_task, task_seed=task_seed, duration=duration, model_dir=directory
     )
-    summary, matrix, rows = evaluate(config, workers)
+    summary, matrix, rows = evaluate(config, compute_for(workers, scheduler, cache))
     write_evaluation(summary, matrix, rows, out, manifest_dir=directory if write_manifest else None)
     typer.echo(summary)
 
@@ -332,6 +363,8 @@ def calibrate(
     ] = "",
     dry_run: Annotated[bool, typer.Option(help="Print the parameters without writing the file.")] = False,
     workers: Annotated[int, typer.Option(help="Worker processes, one condition each (0 = one per core).")] = 0,
+    scheduler: Scheduler = None,
+    cache: Cache = True,
 ) -> None:
     """Find, by simulation, each condition's parameter so that it asks about Q questions per drive."""
     from analysis.calibrate import StudyCondition, calibrate_study, check_bracket
@@ -378,7 +411,8 @@ def calibrate(
                 raise typer.BadParameter(str(exc), param_hint="--bracket") from exc
         typer.echo(f"searching between {search[0]:g} and {search[1]:g}")
     study = [StudyCondition(c.id, c.method, c.beta, tuple(loaded.protocol.seeds_for(i)), i) for i, c in chosen]
-    results = calibrate_study(study, simulation, target_queries, iterations, tolerance, block, workers, search)
+    compute = compute_for(workers, scheduler, cache)
+    results = calibrate_study(study, simulation, target_queries, iterations, tolerance, block, compute, search)
     text = loaded.text
     for (index, cond), result in zip(chosen, results, strict=True):
         (key,) = cond.parameters
@@ -400,6 +434,8 @@ def robustness(
     seed: Annotated[int, typer.Option(help="Seed of the participants, traffic, answers and bootstrap.")] = 0,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     workers: Workers = 0,
+    scheduler: Scheduler = None,
+    cache: Cache = True,
 ) -> None:
     """Each condition at its calibrated parameter, answered by teachers at 1/2, 1 and 2 times the robot's beta
     with mistake rates 0, 0.1 and 0.2, on the same drives (analysis.robustness)."""
@@ -431,7 +467,8 @@ def robustness(
         **expert_config("bot"),
     )
     conditions = [Condition(c.method, c.parameter) for c in loaded.conditions]
-    table = robustness_table(simulation, conditions, teacher_grid(robot_beta), seed=seed, workers=workers)
+    compute = compute_for(workers, scheduler, cache)
+    table = robustness_table(simulation, conditions, teacher_grid(robot_beta), seed=seed, compute=compute)
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "robustness.csv", index=False, float_format="%.6g")
     plot_robustness(table, out / "robustness.png")
@@ -452,6 +489,8 @@ def power(
     cache_dir: Annotated[Path, typer.Option(help="Where simulated pools are kept for reuse.")] = Path("var/power"),
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     workers: Workers = 0,
+    scheduler: Scheduler = None,
+    cache: Cache = True,
 ) -> None:
     """How many participants the protocol needs: the power of its Table I tests by simulation (analysis.power)."""
     from analysis.power import PowerCondition, cached_pool, pool_key, power_table, simulate_pool, write_power
@@ -495,9 +534,10 @@ def power(
     path = cache_dir / f"pool-{study.slug}-{key}.csv"
     typer.echo(f"pool: {pool} participants x {len(conditions)} blocks of {block} drives ({path})")
     typer.echo(f"teacher: {simulation.teacher.describe()}")
-    people = cached_pool(path, lambda: simulate_pool(simulation, conditions, pool, block, rows, workers))
+    compute = compute_for(workers, scheduler, cache)
+    people = cached_pool(path, lambda: simulate_pool(simulation, conditions, pool, block, rows, compute))
     ids = [c.id for c in conditions]
-    table = power_table(people, ids, sizes, replicates, seed=seed, workers=workers or 1)
+    table = power_table(people, ids, sizes, replicates, seed=seed, compute=replace(compute, workers=workers or 1))
     summary = write_power(
         table, out, protocol=protocol.name, teacher=simulation.teacher.describe(), pool=pool, replicates=replicates
     )

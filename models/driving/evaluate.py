@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from backend.compute import run_jobs
+from backend.compute import Compute, run_jobs
 from backend.envs.highway import InterjectHighwayEnv, RewardFeatures, SubStep, task_reward
 from backend.envs.tasks import DrivingTask, sample_tasks
 from models.driving.artifact import MANIFEST_FILE, PRETRAINED_DIR, load_network, load_task_prior
@@ -143,11 +143,13 @@ def summarise(config: EvaluationConfig, rows: list[dict]) -> tuple[EvaluationSum
     return summary, matrix
 
 
-def evaluate(config: EvaluationConfig, workers: int = 0) -> tuple[EvaluationSummary, np.ndarray, list[dict]]:
-    """Run the evaluation in worker processes (``workers=0``: one per core)."""
+def evaluate(
+    config: EvaluationConfig, compute: Compute | None = None
+) -> tuple[EvaluationSummary, np.ndarray, list[dict]]:
+    """Run the evaluation on ``compute``'s engine (default: local processes, one per core)."""
     tasks = sample_tasks(np.random.default_rng(config.task_seed), config.n_tasks, load_task_prior(config.model_dir))
     jobs = [(config, task, tasks) for task in tasks]
-    rows = run_jobs(_evaluate_task, jobs, workers, desc="evaluate driving")
+    rows = run_jobs(_evaluate_task, jobs, compute, desc="evaluate driving")
     summary, matrix = summarise(config, rows)
     return summary, matrix, rows
 

@@ -114,7 +114,7 @@ def test_calibrate_blocks_simulates_the_protocols_blocks(tmp_path, monkeypatch):
     protocol, command = calibrate_command(tmp_path, "--blocks", "--episodes", "2", "--dry-run", source=paper)
     simulations = []
 
-    def recording(jobs, workers=0):
+    def recording(jobs, compute=None):
         simulations.extend(job[3] for job in jobs)
         return [calibration.CalibrationResult(job[0], 0.5, 1.0) for job in jobs]
 

@@ -21,6 +21,7 @@ from analysis.compare import (
 )
 from analysis.pareto import EpisodeRow, SweepPoint
 from analysis.sweeps.gridworld import GridSweepConfig, run_points
+from backend.compute import Compute
 
 
 def table(points: dict[tuple[str, float], tuple[np.ndarray, np.ndarray]]) -> pd.DataFrame:
@@ -108,7 +109,7 @@ def test_a_real_sweep_writes_its_episodes_with_both_references(tmp_path: Path) -
     jobs = [(config, method, param) for method, param in grid]
     references = reference_jobs(config, grid)
     assert [(m, p) for _, m, p in references] == [("random", 0.0), ("known", 0.0)]
-    points = run_points(jobs + references, workers=1)
+    points = run_points(jobs + references, Compute(workers=1))
     out = write_episodes(points, episodes_path(tmp_path / "rooms.csv"))
     assert out.name == "rooms_episodes.csv"
     data = read_episodes(out)

@@ -9,6 +9,7 @@ import sqlalchemy as sa
 from analysis.data import load_study
 from analysis.known_task import KnownTaskError, drive_known_task, known_task_metrics
 from analysis.metrics import stated_preferences, stated_task, study_prior
+from backend.compute import Compute
 from tests.analysis.factories import EpisodeSpec, ParticipantSpec, build_database
 from tests.devmodel import export_development_network
 
@@ -31,7 +32,7 @@ def _study(tmp_path) -> str:
 
 def test_each_participant_gets_the_metric_of_their_priority_from_their_own_drives(tmp_path, model_dir):
     data = load_study(_study(tmp_path))
-    rows = known_task_metrics(data, model_dir, workers=1).set_index("participant")
+    rows = known_task_metrics(data, model_dir, Compute(workers=1)).set_index("participant")
     assert rows.loc["speedy", "metric"] == "speed_non_adherence_percent"
     assert rows.loc["laner", "metric"] == "lane_adherence"
     preferences = stated_preferences(data).set_index("participant")
@@ -55,4 +56,4 @@ def test_a_study_run_with_another_network_is_refused(tmp_path, model_dir):
     with sa.create_engine(url).begin() as connection:
         connection.execute(sa.text("UPDATE episodes SET model_sha256 = :sha"), {"sha": "f" * 64})
     with pytest.raises(KnownTaskError, match="ran with network"):
-        known_task_metrics(load_study(url), model_dir, workers=1)
+        known_task_metrics(load_study(url), model_dir, Compute(workers=1))

@@ -17,6 +17,7 @@ from analysis.power import (
 )
 from analysis.sweeps.driving import DrivingSweepConfig
 from analysis.teacher import Teacher
+from backend.compute import Compute
 
 CONDITIONS = ["ours", "uncertainty", "random"]
 
@@ -86,12 +87,14 @@ def test_the_pool_of_a_protocol_holds_the_reports_measures(tmp_path) -> None:
         PowerCondition("random", "random", 0.5, 10.0, (1, 2), 1),
     ]
     simulation = DrivingSweepConfig(n_hypotheses=8, duration=3, teacher=Teacher("outcome", beta=5.0, mistake=0.1))
-    pool = simulate_pool(simulation, conditions, pool=4, block=2, scenario_rows=2, workers=1)
+    pool = simulate_pool(simulation, conditions, pool=4, block=2, scenario_rows=2, compute=Compute(workers=1))
     per_participant = pool.groupby(["participant", "condition"])["metric"].apply(set)
     for metrics in per_participant:
         assert {"queries", "repetitive", "crash_rate", "return_stated"} <= metrics
         assert len(metrics & {"speed_non_adherence_percent", "lane_adherence"}) == 1
-    assert pool.equals(simulate_pool(simulation, conditions, pool=4, block=2, scenario_rows=2, workers=1))
+    assert pool.equals(
+        simulate_pool(simulation, conditions, pool=4, block=2, scenario_rows=2, compute=Compute(workers=1))
+    )
     table = power_table(pool, ["ours", "random"], sizes=[3], replicates=5, seed=0)
     summary = summary_markdown(
         table, recommended_sizes(table), protocol="demo", teacher="outcome", pool=4, replicates=5

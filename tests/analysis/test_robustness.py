@@ -17,6 +17,7 @@ from analysis.robustness import (
 )
 from analysis.sweeps.driving import DrivingSweepConfig, expert_config, run_driving_point
 from analysis.teacher import Teacher
+from backend.compute import Compute
 from tests.devmodel import export_development_network
 
 
@@ -50,7 +51,7 @@ def test_cells_share_the_drives_and_compare_with_never_asking(tmp_path):
         **expert_config("bot"),
     )
     teachers = [Teacher(beta=10.0), Teacher(beta=10.0, mistake=0.2)]
-    table = robustness_table(simulation, [Condition("random", 1.0)], teachers, workers=1)
+    table = robustness_table(simulation, [Condition("random", 1.0)], teachers, compute=Compute(workers=1))
     assert len(table) == 1 + 2
     never = table.iloc[0]
     assert never["method"] == "never" and never["gain"] == 0.0 and never["queries"] == 0.0

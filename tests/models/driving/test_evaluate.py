@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from backend.compute import Compute
 from backend.envs.highway import InterjectHighwayEnv, task_reward
 from backend.envs.tasks import sample_tasks
 from models.driving.artifact import load_network
@@ -21,7 +22,7 @@ def dev_model_dir(tmp_path_factory):
 
 def test_specificity_matrix_scores_each_trajectory_under_every_task(dev_model_dir, tmp_path):
     config = EvaluationConfig(n_tasks=3, episodes_per_task=1, duration=3, model_dir=dev_model_dir)
-    summary, matrix, rows = evaluate(config, workers=1)
+    summary, matrix, rows = evaluate(config, Compute(workers=1))
     assert matrix.shape == (3, 3)
     tasks = sample_tasks(np.random.default_rng(config.task_seed), 3)
     network = load_network(dev_model_dir)

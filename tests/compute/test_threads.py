@@ -1,4 +1,4 @@
-"""One thread per process for BLAS and torch."""
+"""One thread per process for BLAS and torch (backend.compute.threads)."""
 
 from __future__ import annotations
 
