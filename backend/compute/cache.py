@@ -40,12 +40,24 @@ def code_fingerprint() -> str:
     return digest.hexdigest()
 
 
+@cache
+def _tokenize() -> Callable[..., str]:
+    """dask's tokenize, taught to hash a frozenset by content (it orders sets but pickles frozensets, whose
+    order follows the process's string hash seed). Imported here so that processes that only limit their
+    threads never import dask."""
+    from dask.base import normalize_token, tokenize
+
+    @normalize_token.register(frozenset)
+    def _normalize_frozenset(items: frozenset[object]) -> tuple[str, object]:
+        return "frozenset", normalize_token(sorted(items, key=str))
+
+    return tokenize
+
+
 def job_key(function: Callable[..., Any], job: object) -> str:
     """The key of ``function(job)``: stable across processes, machines and hash seeds."""
-    from dask.base import tokenize  # here, so that processes that only limit threads never import dask
-
     name = f"{function.__module__}.{function.__qualname__}"
-    token = tokenize(job, ensure_deterministic=True)
+    token = _tokenize()(job, ensure_deterministic=True)
     return hashlib.sha256(f"{name}\0{code_fingerprint()}\0{token}".encode()).hexdigest()
 
 
