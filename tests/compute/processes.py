@@ -8,6 +8,7 @@ import subprocess
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
+from typing import Any
 
 import psutil
 
@@ -22,10 +23,10 @@ def wait_for(condition: Callable[[], bool], timeout_s: float, what: str) -> None
 
 
 @contextmanager
-def started(command: list[str], **popen: object) -> Iterator[subprocess.Popen[bytes]]:
+def started(command: list[str], **popen: Any) -> Iterator[subprocess.Popen[bytes]]:
     """``Popen(command)`` as the leader of a new process group; on leaving, the whole group is killed (the
     processes it started stay in it, also once orphaned) and reaped."""
-    process = subprocess.Popen(command, start_new_session=True, **popen)  # type: ignore[call-overload]
+    process = subprocess.Popen(command, start_new_session=True, **popen)
     try:
         yield process
     finally:
