@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from backend.compute import Compute
 from backend.envs.highway import InterjectHighwayEnv, task_reward
 from backend.envs.tasks import sample_tasks
 from models.driving.artifact import load_network
@@ -22,7 +23,7 @@ def dev_model_dir(tmp_path_factory):
 
 def test_specificity_matrix_scores_each_trajectory_under_every_task(dev_model_dir, tmp_path):
     config = EvaluationConfig(n_tasks=3, episodes_per_task=1, duration=3, model_dir=dev_model_dir)
-    summary, matrix, rows = evaluate(config, workers=1)
+    summary, matrix, rows = evaluate(config, Compute(workers=1))
     assert matrix.shape == (3, 3)
     tasks = sample_tasks(np.random.default_rng(config.task_seed), 3)
     network = load_network(dev_model_dir)
@@ -45,6 +46,6 @@ def test_the_people_model_is_evaluated_only_as_the_people_model(tmp_path):
     people_dir = export_development_network(tmp_path / "people", seed=3, hidden=16, role="people")
     config = EvaluationConfig(n_tasks=2, episodes_per_task=1, duration=2, model_dir=people_dir)
     with pytest.raises(WrongRoleError):
-        evaluate(config, workers=1)  # the default role is the robot's library
-    summary, matrix, _ = evaluate(dataclasses.replace(config, role="people"), workers=1)
+        evaluate(config, Compute(workers=1))  # the default role is the robot's library
+    summary, matrix, _ = evaluate(dataclasses.replace(config, role="people"), Compute(workers=1))
     assert summary.n_tasks == 2 and matrix.shape == (2, 2)
