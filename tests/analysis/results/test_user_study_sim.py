@@ -22,9 +22,8 @@ RUN = Path(__file__).resolve().parents[3] / "analysis" / "results" / "user_study
 UNEQUAL = RUN / "unequal_budgets"
 #: the paper's budget per drive
 PAPER_BUDGET = 8.0
-#: every method's mean questions per drive within this fraction of it; the issue asks 0.15, which Uncertainty
-#: misses in this run (9.88: its 12-participant calibration is noisy; see the run's README)
-BUDGET_TOLERANCE = 0.25
+#: every method's mean questions per drive within this fraction of it (the fair-evidence issue's 15%)
+BUDGET_TOLERANCE = 0.15
 
 
 def decompressed(run: Path, tmp_path_factory: pytest.TempPathFactory) -> str:
@@ -57,8 +56,8 @@ def test_the_database_holds_22_completed_simulated_participants(database: str) -
 
 
 def test_every_method_asks_the_papers_budget(database: str) -> None:
-    """Near-equal budgets: each condition's mean questions per drive within 25% of 8 (Ours and Random within
-    2%), and the drives in a balanced scenario order (every seed at every position of some block)."""
+    """Near-equal budgets: each condition's mean questions per drive within 15% of 8, and the drives in a
+    balanced scenario order (every seed at every position of some block)."""
     drives = episode_metrics(load_study(database))
     queries = drives[drives["metric"] == "queries"]
     per_condition = queries.groupby("condition")["value"].mean()
