@@ -3,11 +3,11 @@
 The design is a list of orders (all permutations, or the rows of a Williams balanced Latin square). A
 new participant gets the order with the fewest participants who completed it or are still taking part;
 drop-outs (inactive longer than the protocol allows) no longer count, so their slot goes to the next
-person. A protocol whose blocks drive their seeds in a Latin-square order (``episodes.order``) balances
-the rows of that square the same way, independently of the condition order
-(:mod:`backend.envs.scenarios`). The caller holds the study's write lock (see
-:func:`backend.server.services.studies.lock_study`), so two concurrent entries cannot both take the last
-free slot of one order.
+person. Pilot participants (pilot links) never count: piloting a study leaves its balance as it was. A
+protocol whose blocks drive their seeds in a Latin-square order (``episodes.order``) balances the rows of
+that square the same way, independently of the condition order (:mod:`backend.envs.scenarios`). The caller
+holds the study's write lock (see :func:`backend.server.services.studies.lock_study`), so two concurrent
+entries cannot both take the last free slot of one order.
 """
 
 from __future__ import annotations
@@ -73,11 +73,13 @@ def release_dropouts(session: Session, study_id: int, inactive_after_s: float, n
 def order_loads(
     session: Session, study_id: int, n_orders: int, column: InstrumentedAttribute[int] = Participant.order_index
 ) -> list[OrderLoad]:
-    """Completed and active participants per order of one study (``column``: which design's row they hold)."""
+    """Completed and active participants per order of one study (``column``: which design's row they hold),
+    pilots left out."""
     rows = session.execute(
         select(column, Participant.status, func.count())
         .where(
             Participant.study_id == study_id,
+            Participant.is_pilot.is_(False),
             Participant.status.in_([ParticipantStatus.ACTIVE, ParticipantStatus.COMPLETED]),
         )
         .group_by(column, Participant.status)

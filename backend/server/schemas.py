@@ -9,7 +9,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, StrictStr
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, StrictStr, model_validator
 
 from backend.server.protocol import SurveyItem
 from backend.server.text import CLEAN_TEXT, FiniteFloat, SafeInt
@@ -216,7 +216,10 @@ class StudyAdminPublic(BaseModel):
     protocol_sha256: str
     is_open: bool
     created_at: datetime
-    participants: dict[str, int] = Field(description="Participants by status (dropped: inactive too long).")
+    participants: dict[str, int] = Field(
+        description="Participants by status (dropped: inactive too long), pilots left out (see pilots)."
+    )
+    pilots: dict[str, int] = Field(description="Pilot participants (pilot links) by status, counted apart.")
 
 
 class ConditionAdminPublic(BaseModel):
@@ -269,6 +272,9 @@ class ParticipantAdminPublic(BaseModel):
     entry_count: int
     attention_check_passed: bool | None
     is_synthetic: bool = Field(description="A simulated participant (interject bots), not a person.")
+    is_pilot: bool = Field(
+        description="A pilot participant (a pilot link): outside counterbalancing and, by default, the analysis."
+    )
     entered_at: datetime
     last_seen_at: datetime
     completed_at: datetime | None
@@ -282,6 +288,18 @@ class LinkCreate(RequestModel):
         description="Links for simulated participants (interject bots): whoever enters is marked synthetic, and "
         "they work even where the protocol does not allow invitation links.",
     )
+    pilot: StrictBool = Field(
+        False,
+        description="Pilot links (the researcher trying the study): whoever enters is marked pilot, is never "
+        "counted in counterbalancing, is left out of `interject report` unless asked for, and may enter while the "
+        "study is closed or its protocol allows no invitation links.",
+    )
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> LinkCreate:
+        if self.synthetic and self.pilot:
+            raise ValueError("a link is for a simulated participant or a pilot, not both")
+        return self
 
 
 class LinkPublic(BaseModel):

@@ -284,8 +284,21 @@ def test_dashboard_shows_studies_progress_and_exports(live_server: LiveServer, b
     expect(page.locator(".new-links li").first).to_contain_text(f"{live_server.url}/s/demo#code=")
     page.screenshot(path=screenshots / "dashboard-03-links-and-dictionary.png", full_page=True)
 
-    page.reload()  # the token is kept in this tab
-    _heading(page, "Researcher dashboard")
+    page.get_by_label("How many links").fill("1")
+    page.get_by_label(re.compile("^Pilot links")).check()
+    page.get_by_role("button", name="Create one-time links").click()
+    expect(page.locator(".new-links li")).to_have_count(1)
+    pilot_url = page.locator(".new-links li").first.inner_text()
+    pilot = context.new_page()
+    pilot.goto(pilot_url)
+    _heading(pilot, "Consent")
+    pilot.close()
+    page.reload()
+    pilots = page.locator("table", has=page.locator("caption", has_text="Pilot participants"))
+    expect(pilots.locator("tbody tr")).to_have_count(1)
+    expect(participants.locator("tbody tr", has_text="link")).to_have_count(0)  # the pilot is not listed twice
+
+    _heading(page, "Researcher dashboard")  # the token was kept in this tab over the reload
     expect(page.get_by_role("button", name="Sign out")).to_be_visible()
     assert errors == []
     context.close()

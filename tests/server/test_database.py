@@ -177,6 +177,40 @@ def test_0007_backfills_the_fixed_order_of_earlier_episodes_and_comes_off_again(
         database.dispose()
 
 
+def test_0009_marks_every_earlier_participant_as_no_pilot_and_comes_off_again(database_url: str):
+    database = Database(database_url)
+    try:
+        with database.engine.begin() as connection:
+            command.upgrade(alembic_config(connection), "0008")
+        with database.engine.begin() as connection:
+            _insert_a_study(connection)
+            connection.execute(
+                text(
+                    "INSERT INTO participants (public_id, study_id, entry_kind, external_id, token_sha256, status,"
+                    " order_index, page_index, entry_count, entered_at, last_seen_at)"
+                    " SELECT 'p1', id, 'anonymous', 'x', :sha, 'completed', 2, 9, 1, :now, :now FROM studies"
+                ),
+                {"sha": "1" * 64, "now": utcnow()},
+            )
+            connection.execute(
+                text(
+                    "INSERT INTO condition_assignments (participant_id, block_index, block_label, condition_id,"
+                    " method, parameters, beta, repeat_rule) SELECT id, 0, 'Car A', 'ours', 'evoi', '{}', 10,"
+                    " 'exclude' FROM participants"
+                )
+            )
+        upgrade_database(database.engine)
+        with database.engine.connect() as connection:
+            assert connection.execute(text("SELECT public_id, is_pilot FROM participants")).all() == [("p1", False)]
+        with database.engine.begin() as connection:
+            command.downgrade(alembic_config(connection), "0008")
+        assert "is_pilot" not in {column["name"] for column in inspect(database.engine).get_columns("participants")}
+        with database.engine.connect() as connection:
+            assert connection.execute(text("SELECT count(*) FROM condition_assignments")).scalar_one() == 1
+    finally:
+        database.dispose()
+
+
 def test_sqlite_is_wal_with_foreign_keys(tmp_path: Path):
     database = Database(f"sqlite:///{tmp_path / 'nested' / 'x.sqlite3'}")
     try:

@@ -137,6 +137,15 @@ class Participant(Base):
         server_default=false(),
         comment="A simulated participant (interject bots), entered through a synthetic link; not a person.",
     )
+    is_pilot: Mapped[bool] = mapped_column(
+        Boolean,
+        default=False,
+        server_default=false(),
+        comment=(
+            "A pilot participant (entered through a pilot link): left out of counterbalancing, and of the "
+            "analysis unless asked for."
+        ),
+    )
 
     study: Mapped[Study] = relationship(back_populates="participants")
     assignments: Mapped[list[ConditionAssignment]] = relationship(
@@ -161,6 +170,12 @@ class EntryLink(Base):
         default=False,
         server_default=false(),
         comment="The link admits a simulated participant (interject bots), who is marked synthetic.",
+    )
+    is_pilot: Mapped[bool] = mapped_column(
+        Boolean,
+        default=False,
+        server_default=false(),
+        comment="The link admits a pilot participant (the researcher trying the study), who is marked pilot.",
     )
 
 

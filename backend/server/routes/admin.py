@@ -72,9 +72,12 @@ def list_participants(
 
 @router.post("/studies/{slug}/links", response_model=LinksPublic, status_code=201)
 def create_links(slug: SlugPath, body: LinkCreate, session: SessionDep, state: StateDep) -> LinksPublic:
-    """Generate one-time links; each admits one participant (who may come back with it)."""
+    """Generate one-time links; each admits one participant (who may come back with it). Pilot links admit
+    pilot participants, counted apart from the study's."""
     study = get_study(session, slug)
-    return admin.create_links(session, study, body.count, body.note, state.settings.base_url, body.synthetic)
+    return admin.create_links(
+        session, study, body.count, body.note, state.settings.base_url, body.synthetic, body.pilot
+    )
 
 
 @router.get("/studies/{slug}/summary", response_model=StudySummaryPublic)

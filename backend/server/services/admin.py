@@ -1,4 +1,8 @@
-"""The researcher's view of a study: participants and their progress, drop-outs, balance, links, summary."""
+"""The researcher's view of a study: participants and their progress, drop-outs, balance, links, summary.
+
+Pilot participants (pilot links) are counted apart: the study's counts, balance, progress and summary are the
+real participants', so a pilot run before opening the study leaves what the dashboard shows as it was.
+"""
 
 from __future__ import annotations
 
@@ -54,7 +58,18 @@ def effective_status(participant: Participant, protocol: Protocol, now: datetime
     return participant.status.value
 
 
-def _participants(session: Session, study: Study) -> list[Participant]:
+def _participants(session: Session, study: Study, pilots: bool = False) -> list[Participant]:
+    """The study's participants (``pilots``: its pilot participants instead)."""
+    return list(
+        session.scalars(
+            select(Participant)
+            .where(Participant.study_id == study.id, Participant.is_pilot.is_(pilots))
+            .order_by(Participant.id)
+        )
+    )
+
+
+def _all_participants(session: Session, study: Study) -> list[Participant]:
     return list(session.scalars(select(Participant).where(Participant.study_id == study.id).order_by(Participant.id)))
 
 
@@ -71,6 +86,7 @@ def study_admin(session: Session, study: Study, protocol: Protocol, now: datetim
         is_open=study.is_open,
         created_at=study.created_at,
         participants=_status_counts(_participants(session, study), protocol, now),
+        pilots=_status_counts(_participants(session, study, pilots=True), protocol, now),
     )
 
 
@@ -83,7 +99,7 @@ def _episode_counts(session: Session, study: Study) -> dict[str, Counter[str]]:
     rows = session.execute(
         select(Episode.condition_id, Episode.status, func.count())
         .join(Participant, Participant.id == Episode.participant_id)
-        .where(Participant.study_id == study.id, Episode.is_practice.is_(False))
+        .where(Participant.study_id == study.id, Participant.is_pilot.is_(False), Episode.is_practice.is_(False))
         .group_by(Episode.condition_id, Episode.status)
     ).all()
     counts: dict[str, Counter[str]] = {}
@@ -107,7 +123,11 @@ def study_detail(session: Session, study: Study, protocol: Protocol, now: dateti
                 & (SurveyAnswer.block_index == ConditionAssignment.block_index),
             )
             .join(Participant, Participant.id == ConditionAssignment.participant_id)
-            .where(Participant.study_id == study.id, SurveyAnswer.survey == SurveyKind.BLOCK)
+            .where(
+                Participant.study_id == study.id,
+                Participant.is_pilot.is_(False),
+                SurveyAnswer.survey == SurveyKind.BLOCK,
+            )
             .group_by(ConditionAssignment.condition_id)
         ).all()
     )
@@ -153,7 +173,7 @@ def list_participants(
     session: Session, study: Study, protocol: Protocol, now: datetime
 ) -> list[ParticipantAdminPublic]:
     rows = []
-    for participant in _participants(session, study):
+    for participant in _all_participants(session, study):
         order = condition_order(session, participant, protocol)
         plan = build_plan(protocol, order)
         rows.append(
@@ -170,6 +190,7 @@ def list_participants(
                 entry_count=participant.entry_count,
                 attention_check_passed=participant.attention_check_passed,
                 is_synthetic=participant.is_synthetic,
+                is_pilot=participant.is_pilot,
                 entered_at=participant.entered_at,
                 last_seen_at=participant.last_seen_at,
                 completed_at=participant.completed_at,
@@ -179,14 +200,23 @@ def list_participants(
 
 
 def create_links(
-    session: Session, study: Study, count: int, note: str | None, base_url: str, synthetic: bool = False
+    session: Session,
+    study: Study,
+    count: int,
+    note: str | None,
+    base_url: str,
+    synthetic: bool = False,
+    pilot: bool = False,
 ) -> LinksPublic:
     """New one-time links; their codes are returned now and only hashed in the database. Synthetic links (the
-    only way a participant gets marked synthetic) admit simulated participants."""
+    only way a participant gets marked synthetic) admit simulated participants; pilot links (the only way a
+    participant gets marked pilot) admit the researcher's pilot runs."""
     links = []
     for _ in range(count):
         code = new_link_code()
-        session.add(EntryLink(study_id=study.id, code_sha256=digest(code), note=note, is_synthetic=synthetic))
+        session.add(
+            EntryLink(study_id=study.id, code_sha256=digest(code), note=note, is_synthetic=synthetic, is_pilot=pilot)
+        )
         # in the fragment: browsers never send it, so no server or proxy log, nor a Referer, holds the code
         links.append(LinkPublic(code=code, url=f"{base_url}/s/{study.slug}#code={code}"))
     session.commit()
@@ -208,7 +238,11 @@ def _likert(session: Session, study: Study, protocol: Protocol) -> list[LikertSu
             & (SurveyAnswer.block_index == ConditionAssignment.block_index),
         )
         .join(Participant, Participant.id == ConditionAssignment.participant_id)
-        .where(Participant.study_id == study.id, SurveyAnswer.survey == SurveyKind.BLOCK)
+        .where(
+            Participant.study_id == study.id,
+            Participant.is_pilot.is_(False),
+            SurveyAnswer.survey == SurveyKind.BLOCK,
+        )
     ).all()
     values: dict[tuple[str, str], list[float]] = {}
     for condition_id, item_id, value in rows:
@@ -242,7 +276,7 @@ def study_summary(session: Session, study: Study, protocol: Protocol, now: datet
             select(Episode.condition_id, func.count(Query.id))
             .join(Query, Query.episode_id == Episode.id)
             .join(Participant, Participant.id == Episode.participant_id)
-            .where(Participant.study_id == study.id, Episode.is_practice.is_(False))
+            .where(Participant.study_id == study.id, Participant.is_pilot.is_(False), Episode.is_practice.is_(False))
             .group_by(Episode.condition_id)
         ).all()
     )

@@ -7,7 +7,8 @@ at once. Without that proof, the re-entry is refused while the participant is li
 ``session_takeover_after_s``, or driving an episode); after that it resumes (a person back on another
 device), so whoever learns a code cannot push the participant out of a study they are taking. Simulated
 participants (synthetic links) resume without proof: a bot run restarted from its saved codes has nobody
-to protect.
+to protect. Pilot links (the researcher's pilot runs) enter even a closed study, or one whose protocol allows
+no invitation links, and their participants never count in counterbalancing (:mod:`backend.server.assignment`).
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def _identify(session: Session, study: Study, protocol: Protocol, request: Entry
         link = session.scalars(
             select(EntryLink).where(EntryLink.study_id == study.id, EntryLink.code_sha256 == digest(request.link_code))
         ).one_or_none()
-        if not entry.links and (link is None or not link.is_synthetic):  # synthetic links are the researcher's
+        if not entry.links and (link is None or not (link.is_synthetic or link.is_pilot)):  # the researcher's
             raise InvalidInputError("this study is not entered through invitation links", code="entry_not_allowed")
         if link is None:
             raise UnknownLinkError("this invitation link is not valid for this study", code="unknown_link")
@@ -149,8 +150,12 @@ def _scenario_key(session: Session, study: Study, protocol: Protocol) -> int:
     order = protocol.episodes.order
     if order == "latin_square":
         return assign_scenario_row(session, study.id, protocol.scenario_design_rows())
-    if order == "shuffled":
-        entered = select(func.count()).select_from(Participant).where(Participant.study_id == study.id)
+    if order == "shuffled":  # pilots do not count: a pilot run leaves the study's shuffles as they were
+        entered = (
+            select(func.count())
+            .select_from(Participant)
+            .where(Participant.study_id == study.id, Participant.is_pilot.is_(False))
+        )
         return int(session.scalar(entered) or 0)
     return 0
 
@@ -184,6 +189,7 @@ def _create(
         entered_at=now,
         last_seen_at=now,
         is_synthetic=identity.link is not None and identity.link.is_synthetic,
+        is_pilot=identity.link is not None and identity.link.is_pilot,
     )
     session.add(participant)
     session.flush()
@@ -277,7 +283,7 @@ def enter_study(
         _resume(session, participant, request, token, now, takeover_s)
         resumed = True
     else:
-        if not study.is_open:
+        if not study.is_open and (identity.link is None or not identity.link.is_pilot):  # pilots come before
             raise ConflictError("this study is closed to new participants", code="study_closed")
         if admit_new is not None:
             admit_new(identity)

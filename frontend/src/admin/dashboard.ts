@@ -1,6 +1,7 @@
 // The researcher dashboard at /admin: the admin token (kept in sessionStorage), the studies, and for the
 // chosen study its balance of condition orders, live sessions, participants and drop-outs, questions asked
-// per condition, Likert means, one-time links, and downloads of every export and the data dictionary.
+// per condition, Likert means, one-time links (pilot links too: their participants are listed and counted
+// apart), and downloads of every export and the data dictionary.
 import { type Api, ApiError, type Schemas, call, createApi } from "../api/client";
 import { loadAdminToken, saveAdminToken } from "../storage";
 import { type Child, h } from "../ui/dom";
@@ -237,6 +238,7 @@ export class Dashboard {
       ["Entry", detail.is_open ? "open" : "closed"],
       ["Counterbalancing", detail.counterbalancing],
       ["Participants", countsText(detail.participants)],
+      ["Pilot participants", countsText(detail.pilots)],
       ["Live now", String(detail.live_participants)],
       ["Drives running", String(detail.running_episodes)],
       ["Completion rate", summary.completion_rate === null ? "—" : `${Math.round(summary.completion_rate * 100)}%`],
@@ -299,27 +301,38 @@ export class Dashboard {
       section(
         "Participants",
         "participants-heading",
-        table(
-          "Every participant, drop-outs included",
-          ["Participant", "Entry", "External id", "Status", "Order", "Where", "Entries", "Attention check", "Entered", "Last seen"],
-          participants.map((p) => [
-            h("code", {}, p.participant_id),
-            p.is_synthetic ? h("strong", { class: "synthetic" }, entryText(p.entry_kind, true)) : p.entry_kind,
-            p.external_id,
-            h("span", { class: `status status-${p.status}` }, p.status),
-            `${p.order_index + 1}: ${p.condition_order.join(" → ")}`,
-            `${describePage(p.current_page_id)} (${p.page_index + 1} of ${p.pages_total})`,
-            p.entry_count,
-            p.attention_check_passed === null ? "—" : p.attention_check_passed ? "passed" : "failed",
-            timeText(p.entered_at),
-            timeText(p.last_seen_at),
-          ]),
-        ),
+        this.participantTable("Every participant, drop-outs included (pilots below)", participants.filter((p) => !p.is_pilot)),
+      ),
+      section(
+        "Pilot participants",
+        "pilots-heading",
+        h("p", {}, "Entered through pilot links: never counted in the condition orders, left out of interject report unless it runs with --include-pilots."),
+        this.participantTable("Pilot participants", participants.filter((p) => p.is_pilot), "no pilot has entered."),
       ),
       this.downloads(detail.slug),
       this.links(detail.slug),
       this.dictionarySection(),
     ];
+  }
+
+  private participantTable(caption: string, participants: Participant[], empty?: string): HTMLElement {
+    return table(
+      caption,
+      ["Participant", "Entry", "External id", "Status", "Order", "Where", "Entries", "Attention check", "Entered", "Last seen"],
+      participants.map((p) => [
+        h("code", {}, p.participant_id),
+        p.is_synthetic ? h("strong", { class: "synthetic" }, entryText(p.entry_kind, true)) : p.entry_kind,
+        p.external_id,
+        h("span", { class: `status status-${p.status}` }, p.status),
+        `${p.order_index + 1}: ${p.condition_order.join(" → ")}`,
+        `${describePage(p.current_page_id)} (${p.page_index + 1} of ${p.pages_total})`,
+        p.entry_count,
+        p.attention_check_passed === null ? "—" : p.attention_check_passed ? "passed" : "failed",
+        timeText(p.entered_at),
+        timeText(p.last_seen_at),
+      ]),
+      empty,
+    );
   }
 
   private async setOpen(slug: string, isOpen: boolean): Promise<void> {
@@ -387,11 +400,13 @@ export class Dashboard {
   private links(slug: string): HTMLElement {
     const count = h("input", { id: "link-count", name: "count", type: "number", min: 1, max: 500, value: 1, required: true });
     const note = h("input", { id: "link-note", name: "note", maxlength: 200 });
+    const pilot = h("input", { id: "link-pilot", name: "pilot", type: "checkbox" });
     const form = h(
       "form",
       { class: "links-form", novalidate: true },
       h("div", { class: "field" }, h("label", { for: "link-count" }, "How many links"), count),
       h("div", { class: "field" }, h("label", { for: "link-note" }, "Note (optional, stored with the links)"), note),
+      h("div", { class: "field" }, h("label", { for: "link-pilot" }, pilot, " Pilot links (for trying the study: never counted, left out of the analysis)")),
       h("button", { type: "submit", class: "secondary", id: "create-links" }, "Create one-time links"),
     );
     form.addEventListener("submit", (event) => {
@@ -407,8 +422,8 @@ export class Dashboard {
           const body = await call(
             this.api.POST("/api/v1/admin/studies/{slug}/links", {
               params: { path: { slug } },
-              // links for people; synthetic links (simulated participants) come from `interject bots`
-              body: note.value.trim() ? { count: n, note: note.value.trim(), synthetic: false } : { count: n, synthetic: false },
+              // links for people or pilots; synthetic links (simulated participants) come from `interject bots`
+              body: { count: n, synthetic: false, pilot: pilot.checked, ...(note.value.trim() ? { note: note.value.trim() } : {}) },
             }),
           );
           this.newLinks = body.links;

@@ -257,7 +257,8 @@ export interface paths {
         put?: never;
         /**
          * Create Links
-         * @description Generate one-time links; each admits one participant (who may come back with it).
+         * @description Generate one-time links; each admits one participant (who may come back with it). Pilot links admit
+         *     pilot participants, counted apart from the study's.
          */
         post: operations["create_links"];
         delete?: never;
@@ -761,6 +762,12 @@ export interface components {
              * @default false
              */
             synthetic: boolean;
+            /**
+             * Pilot
+             * @description Pilot links (the researcher trying the study): whoever enters is marked pilot, is never counted in counterbalancing, is left out of `interject report` unless asked for, and may enter while the study is closed or its protocol allows no invitation links.
+             * @default false
+             */
+            pilot: boolean;
         };
         /** LinkPublic */
         LinkPublic: {
@@ -861,6 +868,11 @@ export interface components {
              */
             is_synthetic: boolean;
             /**
+             * Is Pilot
+             * @description A pilot participant (a pilot link): outside counterbalancing and, by default, the analysis.
+             */
+            is_pilot: boolean;
+            /**
              * Entered At
              * Format: date-time
              */
@@ -920,9 +932,16 @@ export interface components {
             created_at: string;
             /**
              * Participants
-             * @description Participants by status (dropped: inactive too long).
+             * @description Participants by status (dropped: inactive too long), pilots left out (see pilots).
              */
             participants: {
+                [key: string]: number;
+            };
+            /**
+             * Pilots
+             * @description Pilot participants (pilot links) by status, counted apart.
+             */
+            pilots: {
                 [key: string]: number;
             };
         };
@@ -943,9 +962,16 @@ export interface components {
             created_at: string;
             /**
              * Participants
-             * @description Participants by status (dropped: inactive too long).
+             * @description Participants by status (dropped: inactive too long), pilots left out (see pilots).
              */
             participants: {
+                [key: string]: number;
+            };
+            /**
+             * Pilots
+             * @description Pilot participants (pilot links) by status, counted apart.
+             */
+            pilots: {
                 [key: string]: number;
             };
             /** Protocol Text */
