@@ -12,6 +12,10 @@ A database or export from before a column existed gets the column with the value
 (:func:`with_later_columns`): the episodes of such a study were driven in the fixed scenario order, so each
 drive's ``scenario_index`` is its position ``episode_index``, and every participant's scenario key is 0.
 
+Pilot participants (the researcher's pilot links) are left out unless ``include_pilots`` asks for them: every
+table loses their rows (through the participant or the episode), and the data says how many went
+(:attr:`StudyData.pilots_left_out`). A source from before the flag existed has no pilots.
+
 Either way every table comes back with the ``study_slug`` and ``protocol_sha256`` columns the exports stamp on
 every row, so a number computed from it can always be traced to the exact protocol. The analysis talks to
 the database only through SQL: it never imports the server.
@@ -61,6 +65,8 @@ def with_later_columns(name: str, frame: pd.DataFrame) -> pd.DataFrame:
         frame = frame.assign(scenario_index=frame["episode_index"])
     if name == "participants" and "scenario_order_index" not in frame:
         frame = frame.assign(scenario_order_index=0)
+    if name == "participants" and "is_pilot" not in frame:  # revision 0009
+        frame = frame.assign(is_pilot=False)
     return frame
 
 
@@ -76,6 +82,8 @@ class StudyData:
     protocol_sha256: str
     protocol_text: str
     tables: dict[str, pd.DataFrame]
+    pilots_left_out: int = 0
+    """Pilot participants in the source whose rows these tables leave out."""
 
     def __getitem__(self, name: str) -> pd.DataFrame:
         return self.tables[name]
@@ -108,9 +116,14 @@ _ORDER = {
 }
 
 
-def load_study(source: str | Path, slug: str | None = None) -> StudyData:
+def load_study(source: str | Path, slug: str | None = None, include_pilots: bool = False) -> StudyData:
     """Load one study from a database URL or an export (zip or folder); ``slug`` may be omitted when the
-    source holds a single study."""
+    source holds a single study. Pilot participants are left out unless ``include_pilots``."""
+    data = _load(source, slug)
+    return data if include_pilots else without_pilots(data)
+
+
+def _load(source: str | Path, slug: str | None) -> StudyData:
     text = str(source)
     if "://" in text:
         return _from_database(text, slug)
@@ -122,6 +135,35 @@ def load_study(source: str | Path, slug: str | None = None) -> StudyData:
         names = {p.relative_to(path).as_posix() for p in path.rglob("*") if p.is_file()}
         return _from_export(lambda name: (path / name).read_bytes(), names, slug)
     raise StudyDataError(f"{source} is neither a database URL, an export zip nor an export folder")
+
+
+def pilot_participants(data: StudyData) -> set[str]:
+    """Public ids of the pilot participants still in ``data``."""
+    participants = data["participants"]
+    flagged = participants["is_pilot"].fillna(False).astype(bool)
+    return set(participants.loc[flagged, "public_id"])
+
+
+def without_pilots(data: StudyData) -> StudyData:
+    """``data`` with every row of its pilot participants left out (rows reach them by participant or episode)."""
+    participants = data["participants"]
+    pilot = participants["is_pilot"].fillna(False).astype(bool)
+    if not pilot.any():
+        return data
+    pilot_ids = set(participants.loc[pilot, "id"])
+    pilot_episodes = set(data["episodes"].loc[data["episodes"]["participant_id"].isin(pilot_ids), "id"])
+    tables = {}
+    for name, frame in data.tables.items():
+        if name == "participants":
+            keep = ~frame["id"].isin(pilot_ids)
+        elif "participant_id" in frame:
+            keep = ~frame["participant_id"].isin(pilot_ids)
+        else:
+            keep = ~frame["episode_id"].isin(pilot_episodes)
+        tables[name] = frame[keep].reset_index(drop=True)
+    return StudyData(
+        data.slug, data.protocol_sha256, data.protocol_text, tables, data.pilots_left_out + int(pilot.sum())
+    )
 
 
 def _from_database(url: str, slug: str | None) -> StudyData:

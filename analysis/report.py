@@ -3,6 +3,9 @@
 Besides Table I's marks, ``differences.csv``/``.md`` state the proposed method's mean paired difference from
 each baseline on every objective measure with a 95% bootstrap interval (:mod:`analysis.differences`).
 
+Pilot participants (pilot links) are left out unless ``include_pilots`` keeps them; either way, where a study
+has pilots, the first line of Table I says so (:func:`pilot_notice`).
+
 Everything is a pure function of the study data, written with fixed number formats, so running the report
 again on the same database regenerates the same files byte for byte.
 """
@@ -16,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from analysis.data import StudyData, load_study
+from analysis.data import StudyData, load_study, pilot_participants
 from analysis.differences import PROPOSED_METHOD, differences_markdown, paired_differences
 from analysis.metrics import by_position, episode_metrics, participant_metrics, study_episodes
 from analysis.table1 import TABLE1_COLUMNS, Table1, build_table1, to_csv, to_latex, to_markdown
@@ -226,12 +229,28 @@ def synthetic_notice(metrics: pd.DataFrame) -> str:
     return f"SYNTHETIC DATA: {synthetic} of {len(people)} participants are simulated (interject bots), not people.\n\n"
 
 
-def write_report(source: str | Path, out: Path, slug: str | None = None, real_only: bool = False) -> Report:
+def pilot_notice(data: StudyData) -> str:
+    """A line saying how many pilot participants were left out, or kept; empty when the study has none."""
+    kept = len(pilot_participants(data))
+    if kept:
+        return (
+            f"PILOT DATA: {kept} of {len(data['participants'])} participants are pilots (pilot links), kept "
+            "by --include-pilots.\n\n"
+        )
+    if data.pilots_left_out:
+        return f"{data.pilots_left_out} pilot participant(s) left out (--include-pilots keeps them).\n\n"
+    return ""
+
+
+def write_report(
+    source: str | Path, out: Path, slug: str | None = None, real_only: bool = False, include_pilots: bool = False
+) -> Report:
     """Compute everything from ``source`` (database URL or export) and write it under ``out``.
 
     ``real_only`` leaves simulated participants out; otherwise every file that includes them says so.
+    ``include_pilots`` keeps the pilot participants, whom the report otherwise leaves out.
     """
-    data = load_study(source, slug)
+    data = load_study(source, slug, include_pilots=include_pilots)
     order, labels = condition_labels(data)
     metrics = participant_metrics(data)
     drives = episode_metrics(data)
@@ -241,7 +260,8 @@ def write_report(source: str | Path, out: Path, slug: str | None = None, real_on
     positions = by_position(drives)
     table = build_table1(metrics, order)
     out.mkdir(parents=True, exist_ok=True)
-    markdown = synthetic_notice(metrics) + to_markdown(table, labels)
+    notice = pilot_notice(data) + synthetic_notice(metrics)
+    markdown = notice + to_markdown(table, labels)
     files = {
         "table1.md": markdown,
         "table1.tex": to_latex(table, labels),
@@ -254,7 +274,7 @@ def write_report(source: str | Path, out: Path, slug: str | None = None, real_on
     if roles is not None:  # the proposed method minus each baseline, with intervals
         differences = paired_differences(metrics, *roles)
         files["differences.csv"] = differences.to_csv(index=False, float_format="%.6g")
-        files["differences.md"] = synthetic_notice(metrics) + differences_markdown(differences, labels)
+        files["differences.md"] = notice + differences_markdown(differences, labels)
     written = []
     for name, text in files.items():
         (out / name).write_text(text)

@@ -16,11 +16,14 @@ def report(
     out: Annotated[Path, typer.Option(help="Folder for Table I, the tests, the plots and report.html.")],
     study: Annotated[str | None, typer.Option(help="Study slug (needed when the source holds several).")] = None,
     real_only: Annotated[bool, typer.Option(help="Leave out simulated participants (interject bots).")] = False,
+    include_pilots: Annotated[
+        bool, typer.Option(help="Keep the pilot participants (pilot links), whom the report leaves out by default.")
+    ] = False,
 ) -> None:
     """Table I (Markdown, LaTeX, CSV), the Wilcoxon tests, plots and an HTML report from a study's data."""
     from analysis.report import write_report
 
-    result = write_report(db, out, study, real_only=real_only)
+    result = write_report(db, out, study, real_only=real_only, include_pilots=include_pilots)
     typer.echo((out / "table1.md").read_text())
     typer.echo(f"wrote {len(result.files)} files to {out}")
 

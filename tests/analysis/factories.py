@@ -44,6 +44,7 @@ class ParticipantSpec:
     likert: dict[str, dict[str, int]] = field(default_factory=dict)
     episodes: list[EpisodeSpec] = field(default_factory=list)
     synthetic: bool = False
+    pilot: bool = False
 
 
 METHODS = {"ours": "evoi", "uncertainty": "uncertainty", "random": "random"}
@@ -72,6 +73,7 @@ def build_database(
                 status=m.ParticipantStatus.COMPLETED,
                 order_index=0,
                 is_synthetic=spec.synthetic,
+                is_pilot=spec.pilot,
             )
             session.add(person)
             session.flush()

@@ -8,11 +8,13 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from typer.testing import CliRunner
 
 from analysis.data import load_study
 from analysis.metrics import by_position, episode_metrics, participant_metrics
 from analysis.report import write_report
 from analysis.table1 import build_table1, to_latex, to_markdown
+from backend.cli import app
 from backend.envs.highway import RewardFeatures
 from tests.analysis.factories import EpisodeSpec, ParticipantSpec, build_database
 
@@ -123,6 +125,25 @@ def test_synthetic_participants_are_marked_and_can_be_left_out(tmp_path):
     real = write_report(url, tmp_path / "real", real_only=True)
     assert not (tmp_path / "real" / "table1.md").read_text().startswith("SYNTHETIC")
     assert set(real.table.summary["n"]) <= {2}
+
+
+def test_pilot_participants_are_left_out_of_the_report_unless_included(tmp_path):
+    study = people(4)
+    study[3].pilot = True
+    url = build_database(tmp_path / "pilot.sqlite3", study)
+    runner = CliRunner()
+    default = runner.invoke(app, ["report", "--db", url, "--out", str(tmp_path / "default")])
+    assert default.exit_code == 0, default.output
+    assert "1 pilot participant(s) left out" in default.output
+    metrics = pd.read_csv(tmp_path / "default" / "metrics.csv")
+    assert set(metrics["participant"]) == {"p0", "p1", "p2"}
+    assert "p3" not in (tmp_path / "default" / "by_position.csv").read_text()
+    kept = runner.invoke(app, ["report", "--db", url, "--out", str(tmp_path / "kept"), "--include-pilots"])
+    assert kept.exit_code == 0, kept.output
+    assert (tmp_path / "kept" / "table1.md").read_text().startswith("PILOT DATA: 1 of 4 participants are pilots")
+    assert set(pd.read_csv(tmp_path / "kept" / "metrics.csv")["participant"]) == {"p0", "p1", "p2", "p3"}
+    assert set(pd.read_csv(tmp_path / "kept" / "table1.csv")["n"]) == {4}
+    assert set(pd.read_csv(tmp_path / "default" / "table1.csv")["n"]) == {3}
 
 
 def test_the_report_shows_measures_by_drive_position_and_whether_scenarios_varied(url, tmp_path):
