@@ -28,6 +28,49 @@ def report(
     typer.echo(f"wrote {len(result.files)} files to {out}")
 
 
+def replay(
+    db: Annotated[str, typer.Option(help="Study database URL (the server's INTERJECT_DATABASE_URL).")],
+    study: Annotated[str, typer.Option(help="Study slug.")],
+    episode: Annotated[str, typer.Option(help="The episode's public id (episodes.public_id) or row id.")],
+    out: Annotated[Path, typer.Option(help="MP4 file to write.")],
+    model_dir: Annotated[
+        Path | None, typer.Option(help="Driving artifact the drive used (default: the server's INTERJECT_MODEL_DIR).")
+    ] = None,
+    query_hold_s: Annotated[
+        float, typer.Option(min=0.1, max=60.0, help="How long the video shows each query [s].")
+    ] = 2.0,
+    stock_road: Annotated[
+        bool, typer.Option(help="Simulate with stock highway-env (the server's INTERJECT_FAST_ROAD=false).")
+    ] = False,
+) -> None:
+    """Re-simulate a stored drive from its seed and stored decisions and write what the participant saw as an
+    MP4, with each query's options, answer and response time marked."""
+    from backend.server.db.engine import Database
+    from backend.server.episodes.replay import load_episode, replay_episode
+    from backend.server.episodes.sim import ReplayMismatchError
+    from backend.server.episodes.video import write_video
+    from backend.server.errors import ServerError
+    from backend.server.settings import Settings
+    from models.artifacts import ArtifactError
+
+    database = Database(db)
+    try:
+        stored = load_episode(database, study, episode, fast_road=not stock_road)
+        result = replay_episode(stored, model_dir or Settings().model_dir)
+        result.check_stored_frames()
+        summary = write_video(result, out, query_hold_s)
+    except (ServerError, ReplayMismatchError, ArtifactError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from exc
+    finally:
+        database.dispose()
+    typer.echo(
+        f"episode {stored.public_id} ({stored.status}): {len(result.steps)} steps, {summary.queries} queries, "
+        f"ego frames equal to the stored ones; wrote {summary.frames} frames "
+        f"({summary.width} x {summary.height}) to {summary.path}"
+    )
+
+
 def bots(
     url: Annotated[str, typer.Option(help="Base URL of the running study server, e.g. http://127.0.0.1:8000.")],
     study: Annotated[str, typer.Option(help="Study slug.")],

@@ -28,6 +28,9 @@ class Drive:
     hello: dict[str, Any] | None = None
     texts: list[dict[str, Any]] = field(default_factory=list)
     live_frames: list[tuple[int, int]] = field(default_factory=list)
+    live_images: list[bytes] = field(default_factory=list)
+    """The encoded picture of each live frame, in order (what the participant saw)."""
+    still: bytes | None = None
     frame_times: list[float] = field(default_factory=list)
     previews: dict[str, int] = field(default_factory=dict)
     answers: list[dict[str, Any]] = field(default_factory=list)
@@ -73,9 +76,12 @@ def drive(
             while time.monotonic() < deadline:
                 message = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
                 if isinstance(message, bytes):
-                    header, _ = FrameHeader.unpack(message)
+                    header, image = FrameHeader.unpack(message)
+                    if header.kind is FrameKind.STILL:
+                        result.still = image
                     if header.kind is FrameKind.LIVE:
                         result.live_frames.append((header.step, header.index))
+                        result.live_images.append(image)
                         result.frame_times.append(time.monotonic())
                         if on_live_frame is not None:
                             on_live_frame(header.step, header.index)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -237,8 +238,12 @@ class EpisodeSim:
 
     # -- replay ---------------------------------------------------------------------------------------------
 
-    def replay(self, history: list[StoredDecision]) -> ResumeOut:
-        """Redo the stored decisions in order (recomputing and checking each); stop before an open query."""
+    def replay(self, history: list[StoredDecision], on_step: Callable[[StepOut], None] | None = None) -> ResumeOut:
+        """Redo the stored decisions in order (recomputing and checking each); stop before an open query.
+
+        ``on_step`` (a researcher's replay of the drive) gets every executed step with its live frames, drawn
+        and encoded as they were streamed; without it (a resume) nothing is drawn.
+        """
         rows: list[FrameRow] = []
         features: list[FeatureRow] = []
         forced: DecisionOut | None = None
@@ -264,7 +269,9 @@ class EpisodeSim:
                 else:
                     self._open = None  # the runner asks again at this very decision
                 continue
-            step = self.execute(out.action, frames=False)
+            step = self.execute(out.action, frames=on_step is not None)
+            if on_step is not None:
+                on_step(step)
             rows += step.rows
             features.append(step.features)
             if self.ended is not None:

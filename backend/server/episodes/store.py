@@ -129,23 +129,29 @@ def claim(
         if episode.hypotheses_seed is None or episode.hypotheses_count is None:
             raise RuntimeError(f"episode {episode.id} has a model but no hypothesis library")
         episode.status = EpisodeStatus.RUNNING
-        condition = _condition(protocol, episode)
-        spec = EpisodeSpec(
-            seed=episode.seed,
-            stream_key=episode.id,
-            duration_s=episode.duration_s,
-            method=episode.method,
-            parameter=condition.parameter,
-            beta=episode.beta,
-            repeat_rule=episode.repeat_rule,
-            hypotheses_seed=episode.hypotheses_seed,
-            hypotheses_count=episode.hypotheses_count,
-            initial_belief=_block_belief(session, episode),
-            fast_road=fast_road,
-        )
-        history = _history(session, episode.id)
+        spec = episode_spec(session, protocol, episode, fast_road)
+        history = stored_history(session, episode.id)
         session.commit()
         return spec, history, claimed.attempt
+
+
+def episode_spec(session: Session, protocol: Protocol, episode: Episode, fast_road: bool) -> EpisodeSpec:
+    """The spec of a claimed (or, for a replay, stored) episode: everything that determines its drive."""
+    if episode.hypotheses_seed is None or episode.hypotheses_count is None:
+        raise RuntimeError(f"episode {episode.id} has no hypothesis library (it was never started)")
+    return EpisodeSpec(
+        seed=episode.seed,
+        stream_key=episode.id,
+        duration_s=episode.duration_s,
+        method=episode.method,
+        parameter=_condition(protocol, episode).parameter,
+        beta=episode.beta,
+        repeat_rule=episode.repeat_rule,
+        hypotheses_seed=episode.hypotheses_seed,
+        hypotheses_count=episode.hypotheses_count,
+        initial_belief=_block_belief(session, episode),
+        fast_road=fast_road,
+    )
 
 
 def _condition(protocol: Protocol, episode: Episode) -> Condition:
@@ -174,7 +180,8 @@ def _block_belief(session: Session, episode: Episode) -> tuple[float, ...] | Non
     return tuple(belief) if belief is not None else None
 
 
-def _history(session: Session, episode_id: int) -> list[StoredDecision]:
+def stored_history(session: Session, episode_id: int) -> list[StoredDecision]:
+    """The episode's stored decisions in order, each with what became of its query."""
     rows = session.execute(
         select(Decision, Query)
         .outerjoin(Query, Query.decision_id == Decision.id)

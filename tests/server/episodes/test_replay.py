@@ -1,0 +1,102 @@
+"""Replay: a drive streamed by a real server is re-simulated from the database alone, frame for frame, and
+``interject replay`` writes it as an MP4 that OpenCV reads back."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from backend.cli import app
+from backend.envs.frames import decode
+from backend.server.db.engine import Database
+from backend.server.episodes.replay import load_episode, replay_episode
+from backend.server.episodes.video import BAND_PX
+from tests.devmodel import export_development_network
+from tests.protocols import small_protocol
+from tests.server.live import LiveServer
+from tests.server.stream_client import Drive, drive
+from tests.server.ws.test_stream import _enter, _frame_rows, _server
+
+pytestmark = pytest.mark.slow
+
+STUDY = small_protocol(
+    "replay",
+    ["{id: cond_alpha, method: random, p: 0.6}"],
+    "{per_condition: 1, duration_s: 3, seeds: [6], countdown_s: 0}",
+    "hypotheses: {count: 20, seed: 2}\n",
+)
+
+
+@pytest.fixture(scope="module")
+def driven(tmp_path_factory: pytest.TempPathFactory, dev_model_dir: Path) -> Iterator[tuple[LiveServer, str, Drive]]:
+    """One participant's drive, streamed live and stored by a real server (SQLite): (server, episode, stream)."""
+    tmp_path = tmp_path_factory.mktemp("replay")
+    server = _server(tmp_path, f"sqlite:///{tmp_path / 'study.sqlite3'}", dev_model_dir, STUDY)
+    server.start()
+    try:
+        token, page = _enter(server, "replay")
+        streamed = drive(server.ws_url, page["episode_id"], token)
+        assert streamed.end is not None and streamed.answers, "the drive must end and ask at least once"
+        yield server, page["episode_id"], streamed
+    finally:
+        server.stop()
+
+
+def _frames(path: Path) -> list[np.ndarray]:
+    capture = cv2.VideoCapture(str(path))
+    frames = []
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        frames.append(frame)
+    capture.release()
+    return frames
+
+
+def test_a_replayed_drive_is_the_stored_drive_and_the_streamed_frames(driven, dev_model_dir: Path):
+    server, episode_id, streamed = driven
+    database = Database(server.database_url)
+    try:
+        stored = load_episode(database, "replay", episode_id)
+    finally:
+        database.dispose()
+    replay = replay_episode(stored, dev_model_dir)
+    assert replay.rows == _frame_rows(server, episode_id) == stored.ego_frames
+    assert len(replay.rows) == 45  # 3 s at 15 Hz
+    replay.check_stored_frames()
+    assert replay.still == streamed.still
+    assert [image for step in replay.steps for image in step.frames] == streamed.live_images
+    answered = [(f"q{q.step}-{q.sub}", q.chosen_side) for q in stored.queries]
+    assert answered == [(answer["query_id"], answer["side"]) for answer in streamed.answers]
+
+
+def test_interject_replay_writes_the_drive_with_its_queries_as_an_mp4(driven, dev_model_dir: Path, tmp_path: Path):
+    server, episode_id, streamed = driven
+    out = tmp_path / "drive.mp4"
+    args = ["replay", "--db", server.database_url, "--study", "replay", "--episode", episode_id, "--out", str(out)]
+    result = CliRunner().invoke(app, [*args, "--model-dir", str(dev_model_dir), "--query-hold-s", "1"])
+    assert result.exit_code == 0, result.output
+    frames = _frames(out)
+    queries = len(streamed.answers)
+    assert len(frames) == 1 + 3 * 15 + queries * 15 + 1  # first picture, live frames, query holds, the end
+    assert frames[0].shape == (150 + BAND_PX, 600, 3)
+    still = cv2.cvtColor(decode(streamed.still), cv2.COLOR_RGB2BGR)
+    assert np.abs(frames[0][:150].astype(int) - still).mean() < 4  # the picture itself, up to the codec
+    assert f"{queries} queries" in result.output
+
+
+def test_interject_replay_refuses_an_unknown_episode_and_another_model(driven, tmp_path: Path):
+    server, episode_id, _ = driven
+    base = ["replay", "--db", server.database_url, "--study", "replay", "--out", str(tmp_path / "x.mp4")]
+    other = export_development_network(tmp_path / "other-model", seed=1)
+    unknown = CliRunner().invoke(app, [*base, "--episode", "nope", "--model-dir", str(other)])
+    assert unknown.exit_code == 2 and "has no episode 'nope'" in unknown.output
+    wrong = CliRunner().invoke(app, [*base, "--episode", episode_id, "--model-dir", str(other)])
+    assert wrong.exit_code == 2 and "was driven with model" in wrong.output
+    assert not (tmp_path / "x.mp4").exists()
