@@ -285,7 +285,7 @@ def test_dashboard_shows_studies_progress_and_exports(live_server: LiveServer, b
     page.screenshot(path=screenshots / "dashboard-03-links-and-dictionary.png", full_page=True)
 
     page.get_by_label("How many links").fill("1")
-    page.get_by_label(re.compile("^Pilot links")).check()
+    page.locator("#link-pilot").check()
     page.get_by_role("button", name="Create one-time links").click()
     expect(page.locator(".new-links li")).to_have_count(1)
     pilot_url = page.locator(".new-links li").first.inner_text()
