@@ -15,7 +15,10 @@ def test_every_case_on_one_step(tmp_path):
     assert document["name"] == "road"
     units = {row["case"]: row["unit"] for row in document["results"]}
     assert units == {
-        "policy step (15 sub-steps)": "ms CPU per policy step",
+        "policy step: vector road vs scalar fast road": "ms CPU per policy step",
+        "policy step: vector road vs stock": "ms CPU per policy step",
+        "road work (15 x act + step): vector vs scalar fast road": "ms CPU per policy step",
+        "road work (15 x act + step): vector vs stock": "ms CPU per policy step",
         "policy step + 15 frames rendered": "ms CPU per policy step",
         "policy step + 15 frames rendered + PNG-encoded": "ms CPU per policy step",
         "query: 2 rendered 1 s previews + the step": "ms CPU per policy step",

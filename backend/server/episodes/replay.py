@@ -23,6 +23,7 @@ from backend.server.episodes.spec import EpisodeSpec, FrameRow, ResumeOut, StepO
 from backend.server.episodes.store import episode_spec, stored_history
 from backend.server.errors import ConflictError, NotFoundError
 from backend.server.services.studies import ProtocolCache, get_study
+from backend.server.ws.messages import CloseReason
 
 FRAME_ROW_FIELDS = tuple(FrameRow.__dataclass_fields__)
 
@@ -158,13 +159,13 @@ def replay_episode(stored: StoredEpisode, model_dir: Path) -> Replay:
         raise ConflictError(
             f"episode {stored.public_id} was driven with model {stored.model_sha256[:12]}, not {sha256[:12]} "
             f"in {model_dir}: point the replay at the artifact it used",
-            code="model_changed",
+            code=CloseReason.MODEL_CHANGED,
         )
     prior = load_task_prior(model_dir)
     if stored.task_prior is not None and stored.task_prior != prior.name:
         raise ConflictError(
             f"episode {stored.public_id} drew its hypotheses from task prior {stored.task_prior}, not {prior.name}",
-            code="model_changed",
+            code=CloseReason.MODEL_CHANGED,
         )
     sim = EpisodeSim(replace(stored.spec, render=True), load_network(model_dir), prior)
     still = sim.still()
