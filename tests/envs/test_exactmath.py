@@ -21,7 +21,15 @@ def test_unary_kernels_equal_the_scalar_call(kernel: exactmath.UnaryKernel, mode
     stock = np.array([kernel.numpy_func(v) for v in x])
     forced = exactmath.UnaryKernel(kernel.name, kernel.numpy_func, kernel.math_func, kernel.sample, mode)
     if mode == "array" and forced._choose() != "array":
-        pytest.skip(f"{kernel.name}: numpy's array call differs from its scalar call on this CPU")
+        # this CPU's array form was refused: the refusal must be justified by a real disagreement on the sample
+        sample_stock = np.array([kernel.numpy_func(v) for v in kernel.sample])
+        short_sizes = (1, 2, 3, 5, 7, 9, 15, 17, 31, 51)
+        agree = np.array_equal(_bits(kernel.numpy_func(kernel.sample)), _bits(sample_stock)) and all(
+            np.array_equal(_bits(kernel.numpy_func(kernel.sample[:n].copy())), _bits(sample_stock[:n]))
+            for n in short_sizes
+        )
+        assert not agree, f"{kernel.name}: the array form agrees on its sample but was refused"
+        return
     assert np.array_equal(_bits(forced(x)), _bits(stock))
 
 
