@@ -45,17 +45,21 @@ KNOWN_TASK = ("known", 0.0)
 NEVER_ASK = ("random", 0.0)
 #: The method whose advantage is measured.
 PROPOSED = "evoi"
-EPISODE_COLUMNS = ("method", "param", "episode", "queries", "score", "crashed", "belief_max")
+EPISODE_COLUMNS = ("method", "param", "episode", "queries", "score", "crashed", "belief_max", "overrides")
 BOOTSTRAP_RESAMPLES = 4000
 
 
 def write_episodes(points: Iterable[SweepPoint], out: Path) -> Path:
     """The per-episode table of a sweep's points (their ``rows``), columns :data:`EPISODE_COLUMNS`."""
     frame = pd.DataFrame(
-        [(p.method, p.param, r.episode, r.queries, r.score, r.crashed, r.belief_max) for p in points for r in p.rows],
+        [
+            (p.method, p.param, r.episode, r.queries, r.score, r.crashed, r.belief_max, r.overrides)
+            for p in points
+            for r in p.rows
+        ],
         columns=list(EPISODE_COLUMNS),
     )
-    frame = frame.drop(columns=[c for c in ("crashed", "belief_max") if frame[c].isna().all()])
+    frame = frame.drop(columns=[c for c in ("crashed", "belief_max", "overrides") if frame[c].isna().all()])
     out.parent.mkdir(parents=True, exist_ok=True)
     frame.to_csv(out, index=False, float_format="%.6g")
     return out

@@ -21,6 +21,8 @@ class EpisodeRow:
     crashed: bool | None = None
     belief_max: float | None = None
     """The largest posterior probability when the episode ended, where the sweep records it (driving)."""
+    overrides: int | None = None
+    """Actions the safety filter replaced, where a sweep ran one (driving with ``safety_steps``)."""
 
 
 @dataclass(frozen=True)

@@ -208,9 +208,13 @@ class OnlineAgent(QueryingAgent[int]):
         self._forget_state()
         self._q = np.asarray(self.library.q_values(obs), dtype=float)
 
+    def expected_q(self) -> np.ndarray:
+        """The posterior-expected Q of every action at the current state (what the robot acts on)."""
+        return self.belief.posterior() @ self._observed_q()
+
     def act(self) -> int:
         """The action of highest posterior-expected Q at the current state, without asking."""
-        return int(np.argmax(self.belief.posterior() @ self._observed_q()))
+        return int(np.argmax(self.expected_q()))
 
     @property
     def _observed(self) -> bool:

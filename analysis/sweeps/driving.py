@@ -41,6 +41,7 @@ from analysis.teacher import Teacher
 from backend.agent import OnlineAgent
 from backend.compute import Compute, run_jobs
 from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.safety import safety_filter
 from backend.envs.scenarios import ScenarioOrder, ordered_seeds, shuffle_generator
 from backend.envs.tasks import DrivingTask, TaskPrior, encode_tasks, sample_task, sample_tasks
 from backend.querying import RepeatRule, make_discrete_strategy
@@ -96,6 +97,8 @@ class DrivingSweepConfig:
         server gives the k-th participant to enter when nobody drops out.
     :param order_seed: the protocol's ``episodes.order_seed`` (``shuffled`` orders).
     :param condition_index: the condition's index in the protocol (orders are keyed by it).
+    :param safety_steps: policy steps the robot's safety filter looks ahead (:mod:`backend.envs.safety`), as a
+        protocol's ``episodes.safety_filter_steps``; 0: the robot executes its own choice (the paper's robot).
     """
 
     episodes: int = 50
@@ -114,8 +117,10 @@ class DrivingSweepConfig:
     scenario_order: ScenarioOrder = "fixed"
     order_seed: int = 0
     condition_index: int = 0
+    safety_steps: int = 0
 
     def __post_init__(self) -> None:
+        safety_filter(self.safety_steps)  # checks the setting
         if self.block_size < 1 or self.episodes % self.block_size:
             raise ValueError(f"episodes ({self.episodes}) must be a whole number of blocks of {self.block_size}")
 
@@ -141,6 +146,8 @@ class DrivingEpisode:
     """[m/s] the ego's mean speed over the drive's 15 Hz sub-steps."""
     substeps: int = 0
     """The drive's 15 Hz sub-steps (weights to pool drives into a block's measures, as the study's metrics do)."""
+    overrides: int = 0
+    """Policy steps at which the safety filter executed another action than the robot's choice."""
 
 
 @cache
@@ -252,9 +259,10 @@ def run_driving_episode(
         known = BoundLibrary(network, encode_tasks([true_task], prior))
         agent = OnlineAgent(known, make_discrete_strategy(*NEVER_QUERY), config.beta)
     utilities = TeacherUtilities(config, true_task)
+    shield = safety_filter(config.safety_steps)
     obs, _ = env.reset(seed=traffic_seed, options={"task": true_task})
     agent.reset(keep_belief=position > 0)
-    score, crashed, steps = 0.0, False, 0
+    score, crashed, steps, overrides = 0.0, False, 0, 0
     asked: list[tuple[int, int, int]] = []
     lanes: list[int] = []
     speeds: list[float] = []
@@ -271,7 +279,11 @@ def run_driving_episode(
             chosen = 0 if first_is_chosen(first, second, obs) else 1
             agent.learn(decision, chosen)
             decision = agent.decide(strategy_rng)
-        obs, reward, terminated, truncated, info = env.step(int(decision.action))
+        action = int(decision.action)
+        if shield is not None:
+            choice = shield.choose(env, agent.expected_q())
+            action, overrides = choice.action, overrides + choice.overridden
+        obs, reward, terminated, truncated, info = env.step(action)
         score += float(reward)
         steps += 1
         lanes += [sub.lane for sub in info["substeps"]]
@@ -290,6 +302,7 @@ def run_driving_episode(
                 belief_max=float(agent.belief.posterior().max()),
                 mean_speed=float(np.mean(speeds)),
                 substeps=len(speeds),
+                overrides=overrides,
             )
 
 
@@ -329,7 +342,11 @@ def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> 
     env.close()
     scores = np.array([r.score for r in results])
     se = float(scores.std(ddof=1) / np.sqrt(len(scores))) if len(scores) > 1 else 0.0
-    rows = tuple(EpisodeRow(k, r.queries, r.score, r.crashed, r.belief_max) for k, r in enumerate(results))
+    filtered = config.safety_steps > 0
+    rows = tuple(
+        EpisodeRow(k, r.queries, r.score, r.crashed, r.belief_max, r.overrides if filtered else None)
+        for k, r in enumerate(results)
+    )
     queries = float(np.mean([r.queries for r in results]))
     point = SweepPoint(method, float(param), queries, float(scores.mean()), se, len(results), rows)
     crash_rate = float(np.mean([r.crashed for r in results]))

@@ -134,6 +134,13 @@ def sweep_driving(
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
     expert: DrivingExpert = ExpertKind.q,
     teacher: TeacherOption = "",
+    safety_steps: Annotated[
+        int,
+        typer.Option(
+            help="Policy steps the robot's safety filter looks ahead before executing an action (0: off, as the"
+            " paper's robot; backend.envs.safety)."
+        ),
+    ] = 0,
     workers: Workers = 0,
     scheduler: Scheduler = None,
     cache: Cache = True,
@@ -156,6 +163,7 @@ def sweep_driving(
         beta=beta,
         duration=duration,
         model_dir=model_dir or PRETRAINED_DIR,
+        safety_steps=safety_steps,
         **simulated,
     )
     grids = {**PAPER_DRIVING_GRIDS, **parse_grids(grid or [])}
@@ -404,6 +412,7 @@ def calibrate(
         model_dir=model_dir or PRETRAINED_DIR,
         scenario_order=loaded.protocol.episodes.order,
         order_seed=loaded.protocol.episodes.order_seed,
+        safety_steps=loaded.protocol.episodes.safety_filter_steps,
         **simulated,
     )
     every = loaded.protocol.conditions
@@ -479,6 +488,7 @@ def robustness(
         # every cell drives the first condition's orders, so that all cells share their drives
         scenario_order=loaded.episodes.order,
         order_seed=loaded.episodes.order_seed,
+        safety_steps=loaded.episodes.safety_filter_steps,
         **expert_config("bot"),
     )
     conditions = [Condition(c.method, c.parameter) for c in loaded.conditions]
@@ -531,6 +541,7 @@ def power(
         model_dir=directory,
         scenario_order=study.episodes.order,
         order_seed=study.episodes.order_seed,
+        safety_steps=study.episodes.safety_filter_steps,
         **simulated,
     )
     conditions = [

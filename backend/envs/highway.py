@@ -387,6 +387,30 @@ class InterjectHighwayEnv(HighwayEnv):
         for name, value in copy.deepcopy(snapshot.state).items():
             setattr(self, name, value)
 
+    def crash_step(self, action: int, policy_steps: int = 1, then: int = IDLE) -> int | None:
+        """The policy step (1-based) in which the ego car crashes if it takes ``action`` and then ``then``, or None
+        if it does not within ``policy_steps`` (or the episode ends first); the env is left exactly as it was.
+
+        The same rollout as :meth:`preview` without frames, so the safety filter (:mod:`backend.envs.safety`) can
+        ask it of every decision cheaply.
+        """
+        saved = self.snapshot()
+        records = (self.frames, self.substeps, self.traffic, self.last_features)
+        capture, record = self.capture_frames, self.record_traffic
+        self.capture_frames = self.record_traffic = False
+        try:
+            for k in range(policy_steps):
+                _, _, terminated, truncated, _ = self.step(action if k == 0 else then)
+                if terminated and self.vehicle.crashed:
+                    return k + 1
+                if terminated or truncated:
+                    return None
+            return None
+        finally:
+            self.capture_frames, self.record_traffic = capture, record
+            self.restore(saved)
+            self.frames, self.substeps, self.traffic, self.last_features = records
+
     def preview(self, action: int, policy_steps: int = 1, then: int = IDLE) -> Preview:
         """Roll ``action`` out (then ``then`` for the remaining policy steps), render it, and come back.
 

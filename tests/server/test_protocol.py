@@ -167,6 +167,15 @@ def test_scenario_order_problems_are_located() -> None:
     assert found == [(6, "episodes.order_seed", "order_seed seeds a shuffled order; this order is fixed")]
 
 
+def test_the_safety_filter_is_off_unless_the_protocol_sets_it_within_range() -> None:
+    assert parse_protocol(VALID).protocol.episodes.safety_filter_steps == 0
+    on = parse_protocol(VALID.replace("seeds: [1, 2]}", "seeds: [1, 2], safety_filter_steps: 2}")).protocol
+    assert on.episodes.safety_filter_steps == 2
+    for bad in ("-1", "6", "two"):
+        found = problems_of(VALID.replace("seeds: [1, 2]}", f"seeds: [1, 2], safety_filter_steps: {bad}}}"))
+        assert [(line, location) for line, location, _ in found] == [(6, "episodes.safety_filter_steps")]
+
+
 def test_block_labels_are_opaque_letters() -> None:
     protocol = parse_protocol(VALID).protocol
     assert [protocol.label_for_block(i) for i in range(3)] == ["Car A", "Car B", "Car C"]

@@ -18,6 +18,7 @@ import numpy as np
 from backend.agent import OnlineAgent
 from backend.envs.frames import FrameEncoder
 from backend.envs.highway import InterjectHighwayEnv, RewardFeatures
+from backend.envs.safety import safety_filter
 from backend.envs.tasks import DEFAULT_PRIOR, TaskPrior, default_task, encode_tasks, sample_tasks
 from backend.querying import Decision, RepeatRule, make_discrete_strategy
 from backend.server.episodes.spec import (
@@ -85,6 +86,7 @@ class EpisodeSim:
             prior=initial_belief,
             repeat_rule=RepeatRule(spec.repeat_rule),
         )
+        self.shield = safety_filter(spec.safety_steps)
         self.encoder = FrameEncoder()
         obs, _ = self.env.reset(seed=spec.seed)
         self.agent.observe(obs)
@@ -120,6 +122,8 @@ class EpisodeSim:
         decision = self.agent.decide(self._rng(_DECISION_STREAM))
         if not decision.is_query:
             self._open = None
+            if self.shield is not None:
+                decision = dataclasses.replace(decision, action=self._executed_action())
             return self._out(decision, belief_before)
         self._open = decision
         a, b = (int(x) for x in decision.query_pair)
@@ -167,6 +171,12 @@ class EpisodeSim:
             self.ego,
         )
 
+    def _executed_action(self) -> int:
+        """The action the car executes now: the robot's, unless the protocol's safety filter replaces it."""
+        if self.shield is None:
+            return self.agent.act()
+        return self.shield.choose(self.env, self.agent.expected_q()).action
+
     def answer(self, chosen_action: int) -> None:
         """The person preferred ``chosen_action`` in the open query: Bayes update (Eq. 2), same state."""
         decision = self._open
@@ -189,7 +199,7 @@ class EpisodeSim:
             self.sub_index,
             self.t_s,
             "act",
-            int(self.agent.act()),
+            self._executed_action(),
             None,
             float(decision.value),
             np.asarray(decision.scores, dtype=float).tolist(),

@@ -30,6 +30,8 @@ class EpisodeSpec:
     initial_belief: tuple[float, ...] | None = None
     fast_road: bool = True
     render: bool = True
+    safety_steps: int = 0
+    """The protocol's ``episodes.safety_filter_steps`` (:mod:`backend.envs.safety`; 0: off)."""
 
 
 @dataclass(frozen=True)

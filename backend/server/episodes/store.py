@@ -151,6 +151,7 @@ def episode_spec(session: Session, protocol: Protocol, episode: Episode, fast_ro
         hypotheses_count=episode.hypotheses_count,
         initial_belief=_block_belief(session, episode),
         fast_road=fast_road,
+        safety_steps=protocol.episodes.safety_filter_steps,
     )
 
 

@@ -158,6 +158,16 @@ class EpisodePlan(ProtocolModel):
     order_seed: NonNegativeInt = Field(
         0, description="Seed of the shuffled order (with the participant's entry number and the block's condition)."
     )
+    safety_filter_steps: int = Field(
+        0,
+        ge=0,
+        le=5,
+        description=(
+            "Policy steps the robot's safety filter looks ahead before it executes an action, in every condition"
+            " alike: it executes the best action by expected Q that does not crash within them (0: off, the paper's"
+            " robot). It never changes what is asked or learnt; docs/driving.md says why and what it costs."
+        ),
+    )
 
 
 class Counterbalancing(ProtocolModel):

@@ -10,8 +10,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
+from analysis.compare import write_episodes
 from analysis.pareto import dominance_violations, read_points
 from analysis.sweeps.driving import (
     DRIVING_CSV_COLUMNS,
@@ -292,3 +294,21 @@ def test_simulated_blocks_drive_the_seeds_in_the_servers_order(order):
         for participant in range(12):  # more than the Latin square's 10 rows
             served = [seeds[i] for i in paper.scenario_order_for(condition, participant)]
             assert block_seeds(simulation, participant) == served
+
+
+def test_the_safety_filter_replaces_the_crashing_action_and_records_it(dev_model_dir, tmp_path):
+    """Episode 1 of these seeds crashes the development network's never-asking robot; the filter's one override
+    saves it, and the per-episode table gets an ``overrides`` column only when a filter ran."""
+    plain = run_driving_point(config(dev_model_dir, episodes=6, duration=8), "random", 0.0)
+    filtered = run_driving_point(config(dev_model_dir, episodes=6, duration=8, safety_steps=2), "random", 0.0)
+    assert [r.crashed for r in plain.point.rows] == [False, True, False, False, False, False]
+    assert [r.overrides for r in plain.point.rows] == [None] * 6
+    assert [r.crashed for r in filtered.point.rows] == [False] * 6
+    assert [r.overrides for r in filtered.point.rows] == [0, 1, 0, 0, 0, 0]
+    assert [e.steps for e in filtered.episodes] == [8] * 6
+    plain_table = pd.read_csv(write_episodes([plain.point], tmp_path / "plain.csv"))
+    filtered_table = pd.read_csv(write_episodes([filtered.point], tmp_path / "filtered.csv"))
+    assert "overrides" not in plain_table.columns
+    assert filtered_table["overrides"].tolist() == [0, 1, 0, 0, 0, 0]
+    with pytest.raises(ValueError, match="0 \\(off\\) or more"):
+        config(dev_model_dir, safety_steps=-1)

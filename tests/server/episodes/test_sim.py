@@ -201,3 +201,17 @@ def test_a_decision_carries_the_ego_state_it_starts_from():
     assert (second.ego.speed_m_s, second.ego.lane) == (rows[-1].speed_m_s, rows[-1].lane_index)
     resume = EpisodeSim(spec(parameter=0.0), NETWORK).replay([StoredDecision(0, 0, "act", first.action)])
     assert resume.ego == second.ego
+
+
+def test_the_protocols_safety_filter_saves_a_crashing_drive_and_replays_exactly():
+    """Seed 2 crashes the development network's car; with the filter it drives to the end, and a replay from the
+    stored decisions (the filtered actions) rebuilds it sample for sample."""
+    plain = spec(seed=2, duration_s=10, parameter=0.3)
+    filtered = dataclasses.replace(plain, safety_steps=2)
+    sim, _, _ = run_offline(plain, NETWORK)
+    assert sim.ended == "crashed"
+    sim, history, rows = run_offline(filtered, NETWORK)
+    assert sim.ended == "time_up"
+    assert len(rows) == 10 * STEP_FRAMES
+    resume = EpisodeSim(filtered, NETWORK).replay(history)
+    assert resume.rows == rows
