@@ -328,8 +328,18 @@ class DrivingPoint:
         return float(gains.mean()), se
 
 
-def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> DrivingPoint:
-    """Every evaluation episode of one (method, parameter) point."""
+#: drives per job of :func:`run_driving_points` (rounded up to whole blocks): a point's drives are split so that a
+#: cluster runs them side by side and an interrupted sweep loses at most one chunk's work; results do not depend
+#: on it (a test), since every drive's randomness comes from its own (seed, episode) streams
+CHUNK_EPISODES = 10
+
+
+def run_driving_episodes(
+    config: DrivingSweepConfig, method: str, param: float, first: int, stop: int
+) -> tuple[DrivingEpisode, ...]:
+    """Drives ``first`` to ``stop - 1`` of one (method, parameter) point (whole blocks: ``first`` starts one)."""
+    if first % config.block_size or not 0 <= first <= stop <= config.episodes:
+        raise ValueError(f"drives {first}..{stop} are not whole blocks of the point's {config.episodes}")
     network = _network(config.model_dir)
     agent = None
     if method != KNOWN_TASK[0]:
@@ -338,8 +348,15 @@ def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> 
     env = InterjectHighwayEnv(
         config={"duration": config.duration, "task_prior": _prior(config.model_dir).name}, fast=True, conditioned=True
     )
-    results = [run_driving_episode(config, network, agent, env, k) for k in range(config.episodes)]
+    results = tuple(run_driving_episode(config, network, agent, env, k) for k in range(first, stop))
     env.close()
+    return results
+
+
+def driving_point(
+    config: DrivingSweepConfig, method: str, param: float, results: tuple[DrivingEpisode, ...]
+) -> DrivingPoint:
+    """A point's summary from all its drives, in episode order."""
     scores = np.array([r.score for r in results])
     se = float(scores.std(ddof=1) / np.sqrt(len(scores))) if len(scores) > 1 else 0.0
     filtered = config.safety_steps > 0
@@ -353,15 +370,32 @@ def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> 
     return DrivingPoint(point, crash_rate, float(np.mean([r.repetitive for r in results])), tuple(results))
 
 
-def _run_job(job: tuple[DrivingSweepConfig, str, float]) -> DrivingPoint:
-    return run_driving_point(*job)
+def run_driving_point(config: DrivingSweepConfig, method: str, param: float) -> DrivingPoint:
+    """Every evaluation episode of one (method, parameter) point, in this process."""
+    return driving_point(config, method, param, run_driving_episodes(config, method, param, 0, config.episodes))
+
+
+def chunks(config: DrivingSweepConfig) -> list[tuple[int, int]]:
+    """The (first, stop) drive ranges a point is split into: :data:`CHUNK_EPISODES`, rounded up to whole blocks."""
+    size = -(-CHUNK_EPISODES // config.block_size) * config.block_size
+    return [(first, min(first + size, config.episodes)) for first in range(0, config.episodes, size)]
+
+
+def _run_chunk(job: tuple[DrivingSweepConfig, str, float, int, int]) -> tuple[DrivingEpisode, ...]:
+    return run_driving_episodes(*job)
 
 
 def run_driving_points(
     jobs: list[tuple[DrivingSweepConfig, str, float]], compute: Compute | None = None
 ) -> list[DrivingPoint]:
-    """Run points on ``compute``'s engine (default: local processes, one per core), in job order."""
-    return run_jobs(_run_job, jobs, compute, desc="driving sweep")
+    """Run points on ``compute``'s engine (default: local processes, one per core), in job order; each point's
+    drives run as :func:`chunks` of their own, so the results are those of :func:`run_driving_point`."""
+    pieces = [(point, *job, first, stop) for point, job in enumerate(jobs) for first, stop in chunks(job[0])]
+    results = run_jobs(_run_chunk, [piece[1:] for piece in pieces], compute, desc="driving sweep (chunks)")
+    drives: list[list[DrivingEpisode]] = [[] for _ in jobs]
+    for piece, chunk in zip(pieces, results, strict=True):
+        drives[piece[0]].extend(chunk)
+    return [driving_point(*job, tuple(found)) for job, found in zip(jobs, drives, strict=True)]
 
 
 def never_query_point(points: list[DrivingPoint]) -> DrivingPoint | None:

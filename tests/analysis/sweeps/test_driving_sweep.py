@@ -15,6 +15,7 @@ import pytest
 
 from analysis.compare import write_episodes
 from analysis.pareto import dominance_violations, read_points
+from analysis.sweeps import driving
 from analysis.sweeps.driving import (
     DRIVING_CSV_COLUMNS,
     NEVER_QUERY,
@@ -24,6 +25,7 @@ from analysis.sweeps.driving import (
     write_driving_csv,
 )
 from analysis.teacher import Teacher
+from backend.compute import Compute
 from tests.devmodel import export_development_network
 
 
@@ -312,3 +314,19 @@ def test_the_safety_filter_replaces_the_crashing_action_and_records_it(dev_model
     assert filtered_table["overrides"].tolist() == [0, 1, 0, 0, 0, 0]
     with pytest.raises(ValueError, match="0 \\(off\\) or more"):
         config(dev_model_dir, safety_steps=-1)
+
+
+@pytest.mark.parametrize(("episodes", "block_size", "chunk", "expected"), [(5, 1, 2, 3), (6, 2, 3, 2)])
+def test_points_run_in_chunks_of_whole_blocks_give_the_points_run_whole(
+    dev_model_dir, monkeypatch, episodes, block_size, chunk, expected
+):
+    """A point's drives split into jobs of whole blocks (a cluster runs them side by side) are the same drives:
+    each drive's randomness is its own, and a block's belief never crosses a chunk."""
+    monkeypatch.setattr(driving, "CHUNK_EPISODES", chunk)
+    cfg = config(dev_model_dir, episodes=episodes, block_size=block_size)
+    assert len(driving.chunks(cfg)) == expected
+    assert all(first % block_size == 0 for first, _ in driving.chunks(cfg))
+    jobs = [(cfg, "random", 0.5), (cfg, "evoi", 0.01)]
+    assert driving.run_driving_points(jobs, Compute(workers=1)) == [run_driving_point(*job) for job in jobs]
+    with pytest.raises(ValueError, match="whole blocks"):
+        driving.run_driving_episodes(cfg, "random", 0.5, 0, episodes + 1)
