@@ -426,6 +426,8 @@ def calibrate(
     else:
         typer.echo(f"simulating {episodes} drives per tried value, each from the prior")
     typer.echo(f"teacher: {simulation.teacher.describe()} (true tasks: {simulation.tasks})")
+    steps = simulation.safety_steps
+    typer.echo(f"safety filter: {f'{steps} policy steps ahead' if steps else 'off'} (the protocol's)")
     search = parse_bracket(bracket)
     if search is not None:
         for _, cond in chosen:

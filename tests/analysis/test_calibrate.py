@@ -127,6 +127,8 @@ def test_calibrate_blocks_simulates_the_protocols_blocks(tmp_path, monkeypatch):
         assert simulation.block_size == protocol_model.episodes.per_condition
         assert simulation.episodes == 2 * simulation.block_size
         assert list(simulation.scenario_seeds) == protocol_model.seeds_for(index)
+        assert simulation.safety_steps == protocol_model.episodes.safety_filter_steps  # the study's robot
+    assert "safety filter: " in result.output
 
 
 def test_calibrate_command_refuses_a_bad_bracket_before_simulating(tmp_path):
