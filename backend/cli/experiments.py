@@ -26,7 +26,8 @@ train_app = typer.Typer(
 SweepCsv = Annotated[Path, typer.Option(help="CSV file to write, one row per (method, parameter).")]
 SweepPlot = Annotated[Path | None, typer.Option(help="PNG file for the Pareto frontiers.")]
 SweepGrids = Annotated[
-    list[str] | None, typer.Option(help="METHOD=V1,V2,... (repeatable); default: the paper's grids.")
+    list[str] | None,
+    typer.Option(help="METHOD=V1,V2,... (repeatable; METHOD= leaves the method out); default: the paper's grids."),
 ]
 LibrarySeed = Annotated[int, typer.Option(help="Seed of the library's tasks or goals.")]
 ExpertBeta = Annotated[float, typer.Option(help="Precision of the robot's model of the person (and of the expert).")]
@@ -110,13 +111,16 @@ def sweep_gridworld(
 
 
 def parse_grids(specs: list[str]) -> dict[str, tuple[float, ...]]:
-    """``method=v1,v2,...`` options into a grid per method."""
+    """``method=v1,v2,...`` options into a grid per method; ``method=`` gives it an empty grid (left out)."""
     grids = {}
     for spec in specs:
-        method, _, values = spec.partition("=")
-        if not values:
+        method, equals, values = spec.partition("=")
+        if not equals or not method.strip():
             raise typer.BadParameter(f"expected METHOD=V1,V2,... got {spec!r}")
-        grids[method.strip()] = tuple(float(v) for v in values.split(","))
+        try:
+            grids[method.strip()] = tuple(float(v) for v in values.split(",")) if values.strip() else ()
+        except ValueError as exc:
+            raise typer.BadParameter(f"expected numbers in {spec!r}") from exc
     return grids
 
 
