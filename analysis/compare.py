@@ -85,6 +85,16 @@ def read_episodes(path: Path) -> pd.DataFrame:
     return frame
 
 
+def pool_episodes(tables: list[pd.DataFrame]) -> pd.DataFrame:
+    """Per-episode tables of independent runs of the same points (other seeds) as one table: each table's
+    episodes are numbered after the previous tables', in the order given."""
+    pooled, offset = [], 0
+    for table in tables:
+        pooled.append(table.assign(episode=table["episode"] + offset))
+        offset += int(table["episode"].max()) + 1
+    return pd.concat(pooled, ignore_index=True)
+
+
 @dataclass(frozen=True)
 class Curves:
     """Per-episode questions and scores of every point, as arrays over a common episode axis."""

@@ -578,7 +578,13 @@ def power(
 
 
 def compare(
-    episodes: Annotated[Path, typer.Option(help="A sweep's per-episode table (the *_episodes.csv beside its CSV).")],
+    episodes: Annotated[
+        list[Path],
+        typer.Option(
+            help="A sweep's per-episode table (the *_episodes.csv beside its CSV); repeat it to pool runs of the same"
+            " points with other seeds."
+        ),
+    ],
     out: Annotated[Path, typer.Option(help="Folder for compare.csv, differences.csv, crashes.csv and summary.md.")],
     budgets: Annotated[
         str,
@@ -591,11 +597,11 @@ def compare(
 ) -> None:
     """EVOI against each baseline at matched numbers of questions, and each method's share of the gap between
     never asking and knowing the task, with 95% BCa bootstrap intervals over episodes (analysis.compare)."""
-    from analysis.compare import read_episodes, write_comparison
+    from analysis.compare import pool_episodes, read_episodes, write_comparison
 
     chosen = [float(b) for b in budgets.split(",")] if budgets else None
     try:
-        summary = write_comparison(read_episodes(episodes), out, chosen, seed)
+        summary = write_comparison(pool_episodes([read_episodes(path) for path in episodes]), out, chosen, seed)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--episodes") from exc
     typer.echo(summary)

@@ -13,6 +13,7 @@ from analysis.compare import (
     compare,
     crash_rates,
     episodes_path,
+    pool_episodes,
     read_episodes,
     reference_jobs,
     score_at,
@@ -127,3 +128,11 @@ def test_episode_rows_round_trip_with_crashes(tmp_path: Path) -> None:
     data = read_episodes(write_episodes([point], tmp_path / "x_episodes.csv"))
     assert data["crashed"].tolist() == [True, False]
     assert data["score"].tolist() == [1.5, 2.5]
+
+
+def test_pooled_tables_number_each_runs_episodes_after_the_last():
+    first = pd.DataFrame({"method": ["evoi", "evoi"], "param": [1.0, 1.0], "episode": [0, 1], "queries": [1, 2]})
+    second = first.assign(queries=[3, 4])
+    pooled = pool_episodes([first, second])
+    assert pooled["episode"].tolist() == [0, 1, 2, 3]
+    assert pooled["queries"].tolist() == [1, 2, 3, 4]

@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from analysis.compare import episodes_path, read_episodes
+from analysis.compare import episodes_path, pool_episodes, read_episodes, write_comparison
 
 RESULTS = Path(__file__).resolve().parents[3] / "analysis" / "results"
 SWEEPS = sorted(p for p in RESULTS.rglob("*.csv") if episodes_path(p).exists() and not p.stem.endswith("_episodes"))
@@ -30,3 +30,12 @@ def test_the_episode_table_aggregates_to_the_sweep_csv(sweep: Path) -> None:
         assert point["score"] == pytest.approx(row.mean_score, abs=1e-3), row
     extra = set(means.index) - {(m, float(f"{p:.6g}")) for m, p in zip(rows["method"], rows["param"], strict=True)}
     assert extra <= {("random", 0.0)}  # only the never-asking reference, run whether or not the grid has it
+
+
+def test_the_bot_reruns_comparison_is_both_seeds_tables_pooled(tmp_path: Path) -> None:
+    """``bot_reruns/compare/`` is what ``interject compare`` writes from the two seeds' tables, file for file."""
+    folder = RESULTS / "driving" / "bot_reruns"
+    tables = [read_episodes(folder / f"seed{seed}_episodes.csv") for seed in (7, 11)]
+    write_comparison(pool_episodes(tables), tmp_path, [2.0, 4.0, 6.5], seed=0)
+    for name in ("compare.csv", "crashes.csv", "differences.csv", "summary.md"):
+        assert (tmp_path / name).read_text() == (folder / "compare" / name).read_text(), name
