@@ -4,7 +4,7 @@ import { afterEach, beforeEach, describe, expect, it, vi } from "vitest";
 import { createApi } from "../src/api/client";
 import type { EpisodePage } from "../src/api/types";
 import type { DriveContext } from "../src/drive/boundary";
-import { type Picture, type SocketLike, liveDriveView } from "../src/drive/live";
+import { type LiveOptions, PLAYOUT_KEY, type Picture, type SocketLike, liveDriveView, playoutMode } from "../src/drive/live";
 import {
   PROTOCOL_VERSION,
   FrameKind,
@@ -143,6 +143,10 @@ class FakeSocket implements SocketLike {
   }
 }
 
+function press(key: string): void {
+  document.dispatchEvent(new KeyboardEvent("keydown", { key }));
+}
+
 function hello(overrides: Record<string, unknown> = {}): Record<string, unknown> {
   return {
     type: "hello",
@@ -214,7 +218,7 @@ describe("liveDriveView", () => {
     document.body.replaceChildren();
   });
 
-  function mount() {
+  function mount(extra: Partial<LiveOptions> = {}) {
     const context: DriveContext = {
       page: PAGE,
       api: createApi({ baseUrl: BASE, token: () => "tok", fetch: () => Promise.reject(new Error("unused")) }),
@@ -231,6 +235,7 @@ describe("liveDriveView", () => {
       now: () => clock,
       decode: async () => ({ width: 600, height: 150 }) as Picture,
       reconnectDelaysMs: [100, 400],
+      ...extra,
     });
     document.body.append(view.element);
     return view;
@@ -273,8 +278,8 @@ describe("liveDriveView", () => {
     view.destroy();
   });
 
-  it("shows the time left and the car's action as the stream plays", async () => {
-    const view = mount();
+  it("shows the time left and the car's action as the stream plays (frames drawn on arrival)", async () => {
+    const view = mount({ playout: "arrival" });
     last().open();
     last().text(hello());
     view.start();
@@ -288,6 +293,67 @@ describe("liveDriveView", () => {
     expect(document.querySelector(".drive-time")?.textContent).toBe("Time left: 15 s");
     await flush();
     expect(drawn).toEqual(["drive-canvas", "drive-canvas"]);
+    view.destroy();
+  });
+
+  it("plays live frames on the steady 15 Hz clock from the buffer, and marks when each is drawn", async () => {
+    window.interjectDriveTimings?.clear();
+    const view = mount();
+    last().open();
+    last().text(hello());
+    view.start();
+    last().text({ type: "action", step: 4, t_s: 4, action: "faster", label: "Speed up", speed_m_s: 27.6, lane: 1 });
+    for (const index of [0, 1, 2, 3]) last().binary(frame(FrameKind.live, index, 4)); // a burst of four
+    await flush();
+    expect(drawn).toEqual([]); // queued, not drawn on arrival
+    expect(document.querySelector(".drive-time")?.textContent).toBe("Time left: 20 s");
+    await vi.advanceTimersByTimeAsync(1000 / 15);
+    expect(drawn).toEqual(["drive-canvas"]);
+    expect(document.querySelector(".drive-time")?.textContent).toBe("Time left: 16 s");
+    await vi.advanceTimersByTimeAsync(3 * (1000 / 15));
+    expect(drawn).toHaveLength(4); // one per tick, not all at once
+    await vi.advanceTimersByTimeAsync(1000);
+    expect(drawn).toHaveLength(4); // ran dry: nothing more to draw
+    const marks = window.interjectDriveTimings?.entries().filter((mark) => mark.kind === "frame") ?? [];
+    expect(marks.map((mark) => [mark.step, mark.index, mark.playout])).toEqual([
+      [4, 0, "buffer"],
+      [4, 1, "buffer"],
+      [4, 2, "buffer"],
+      [4, 3, "buffer"],
+    ]);
+    const gaps = marks.slice(1).map((mark, k) => mark.t - (marks[k]?.t ?? 0));
+    expect(gaps).toHaveLength(3);
+    for (const gap of gaps) expect(Math.abs(gap - 1000 / 15)).toBeLessThan(1); // the timer's whole milliseconds
+    view.destroy();
+    await vi.advanceTimersByTimeAsync(1000);
+    expect(drawn).toHaveLength(4);
+  });
+
+  it("draws on arrival when storage says so (the bench's before), else from the buffer", () => {
+    expect(playoutMode()).toBe("buffer");
+    window.localStorage.setItem(PLAYOUT_KEY, "arrival");
+    expect(playoutMode()).toBe("arrival");
+    window.localStorage.setItem(PLAYOUT_KEY, "something else");
+    expect(playoutMode()).toBe("buffer");
+    window.localStorage.removeItem(PLAYOUT_KEY);
+  });
+
+  it("marks a question's arrival, its previews becoming playable, the answer and its acknowledgement", async () => {
+    window.interjectDriveTimings?.clear();
+    const view = mount();
+    last().open();
+    last().text(hello());
+    view.start();
+    await askWithPreviews(last());
+    press("ArrowRight");
+    last().text({ type: "answer_ack", query_id: "q2-0", side: "right", duplicate: false });
+    const marks = window.interjectDriveTimings?.entries() ?? [];
+    expect(marks.map((mark) => [mark.kind, mark.queryId])).toEqual([
+      ["query", "q2-0"],
+      ["previews", "q2-0"],
+      ["answer", "q2-0"],
+      ["ack", "q2-0"],
+    ]);
     view.destroy();
   });
 

@@ -22,7 +22,8 @@ import {
   streamUrl,
 } from "./protocol";
 import { QueryPanel } from "./query";
-import { DriveScreen } from "./screen";
+import { DriveScreen, type PlayoutMode } from "./screen";
+import { type TimingKind, driveTimings, timingNow } from "./timings";
 
 export type { Picture } from "./picture";
 export type { SocketLike } from "./connection";
@@ -36,9 +37,23 @@ export interface LiveOptions {
   /** Waits before reconnection attempts 1, 2, ... (the last repeats) [ms]. */
   reconnectDelaysMs?: number[];
   previewFps?: number;
+  /** How live frames are shown (default: playoutMode()). */
+  playout?: PlayoutMode;
 }
 
 const DEFAULT_DELAYS_MS = [500, 1000, 2000, 4000, 5000];
+
+/** The storage key that switches the drive view to drawing frames on arrival (the network bench's "before"). */
+export const PLAYOUT_KEY = "interject.drive.playout";
+
+/** "arrival" where localStorage says so, else "buffer" (the steady clock). */
+export function playoutMode(): PlayoutMode {
+  try {
+    return window.localStorage.getItem(PLAYOUT_KEY) === "arrival" ? "arrival" : "buffer";
+  } catch {
+    return "buffer"; // storage refused (privacy settings): the default
+  }
+}
 
 export function liveDriveView(context: DriveContext, options: LiveOptions = {}): DriveView {
   const { page, token, hooks } = context;
@@ -53,10 +68,13 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
   let resolveResumable: (value: boolean) => void = () => undefined;
   const resumable = new Promise<boolean>((resolve) => (resolveResumable = resolve));
 
-  const view = new DriveScreen(page.episode_id, page.duration_s, decode);
+  const timings = driveTimings();
+  const mark = (kind: TimingKind, queryId: string): void => timings.mark({ kind, t: timingNow(), run: 0, queryId });
+  const view = new DriveScreen(page.episode_id, page.duration_s, decode, options.playout ?? playoutMode(), timings);
   const panel = new QueryPanel(page.episode_id, {
     now,
     decode,
+    mark,
     previewMs: 1000 / (options.previewFps ?? 15),
     send: (answer) => stream.send(answer),
     setState: (text) => view.setState(text),
@@ -93,9 +111,12 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
         if (panel.isAnswered()) panel.close();
         return;
       case "query":
+        view.endRun(); // the server waits for the answer: the frames queued before it play out
+        mark("query", message.query_id);
         panel.open(message);
         return;
       case "answer_ack":
+        mark("ack", message.query_id);
         if (panel.isOpen(message.query_id)) panel.close();
         return;
       case "query_timeout":
@@ -107,6 +128,7 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
         hooks.notice(message.detail);
         return;
       case "episode_end":
+        view.endRun();
         stream.finish();
         panel.close();
         view.showOverlay(null);
@@ -176,6 +198,7 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
     },
     destroy() {
       panel.destroy();
+      view.destroy();
       stream.destroy("page_left");
       resolveResumable(false);
     },

@@ -35,6 +35,8 @@ export interface QueryPanelOptions {
   setState: (text: string) => void;
   /** The question opens or closes (the page marks itself). */
   setAsking: (asking: boolean) => void;
+  /** Notes when a question's previews become playable and when its answer leaves (./timings.ts). */
+  mark?: (kind: "previews" | "answer", queryId: string) => void;
 }
 
 function optionView(side: Side): OptionView {
@@ -154,6 +156,7 @@ export class QueryPanel {
     this.sides[side].button.setAttribute("aria-pressed", "true");
     for (const other of SIDES) this.sides[other].button.disabled = true;
     this.note.textContent = `You chose: ${current.message[side].label}. Sending…`;
+    this.options.mark?.("answer", current.message.query_id);
     this.options.send(current.answer);
   }
 
@@ -164,6 +167,7 @@ export class QueryPanel {
       for (let index = 0; index < current.expected[side]; index += 1) if (!frames[index]) return;
     }
     const id = current.message.query_id;
+    this.options.mark?.("previews", id);
     current.shownAt = this.shownAt.get(id) ?? this.options.now();
     this.shownAt.set(id, current.shownAt);
     for (const side of SIDES) this.sides[side].button.disabled = false;
