@@ -12,9 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
-import subprocess
-import sys
 import tempfile
 import textwrap
 import threading
@@ -26,8 +23,8 @@ import httpx
 import numpy as np
 
 from backend.bench.report import BenchCase, BenchResult
-from backend.server.readiness import NotReadyError, wait_until_healthy
-from backend.server.settings import PROJECT_ROOT, Settings
+from backend.bench.server import BenchServer
+from backend.server.settings import Settings
 from backend.server.ws.messages import FrameHeader, FrameKind
 
 GAP_LIMIT_MS = 100.0
@@ -54,47 +51,9 @@ def protocol_text(episode_s: float) -> str:
     )
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-class _Server:
+def _server(folder: Path, fast: bool, episode_s: float) -> BenchServer:
     """A fresh server (own SQLite file) for one road."""
-
-    def __init__(self, folder: Path, fast: bool, episode_s: float) -> None:
-        self.folder = folder
-        self.port = _free_port()
-        protocol = folder / "bench.yaml"
-        protocol.write_text(protocol_text(episode_s))
-        env = {
-            **os.environ,
-            "INTERJECT_VAR_DIR": str(folder / "var"),
-            "INTERJECT_FAST_ROAD": "true" if fast else "false",
-            "INTERJECT_MODEL_DIR": str(Settings().model_dir),
-        }
-        command = [sys.executable, "-m", "backend.cli", "serve", "--protocol", str(protocol), "--port", str(self.port)]
-        command += ["--db", f"sqlite:///{folder / 'bench.sqlite3'}"]
-        self.log = (folder / "server.log").open("wb")
-        self.process = subprocess.Popen(command, cwd=PROJECT_ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT)
-        try:
-            wait_until_healthy(self.url, self.process, timeout_s=120)
-        except NotReadyError as exc:
-            raise SystemExit(f"bench server: {exc}\n{(folder / 'server.log').read_text()}") from exc
-
-    @property
-    def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}"
-
-    def stop(self) -> None:
-        self.process.terminate()
-        try:
-            self.process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-        self.log.close()
+    return BenchServer(folder, protocol_text(episode_s), {"INTERJECT_FAST_ROAD": "true" if fast else "false"})
 
 
 def _session(url: str, delay_s: float, gaps: list[float], errors: list[str]) -> None:
@@ -138,7 +97,7 @@ def _session(url: str, delay_s: float, gaps: list[float], errors: list[str]) -> 
         errors.append(f"{type(exc).__name__}: {exc}")
 
 
-def _trial(server: _Server, sessions: int, rng: np.random.Generator) -> tuple[float, int]:
+def _trial(server: BenchServer, sessions: int, rng: np.random.Generator) -> tuple[float, int]:
     """p95 frame gap [ms] of ``sessions`` simultaneous sessions, and how many failed."""
     gaps: list[float] = []
     errors: list[str] = []
@@ -160,7 +119,7 @@ def _capacity(
     """Most sessions held (p95 gap under the limit, no failure) along ``ladder``, and each trial's p95."""
     held, p95s = 0, {}
     with tempfile.TemporaryDirectory(prefix="interject-bench-") as folder:
-        server = _Server(Path(folder), fast, episode_s)
+        server = _server(Path(folder), fast, episode_s)
         try:
             _trial(server, 1, rng)  # warm the workers up
             for sessions in ladder:

@@ -1,7 +1,9 @@
 """The network drops mid-drive in the real Chromium (offline mode), and comes back: the drive view says the
 connection is lost, reconnects by itself, resumes the same drive and completes it, and every answer the
 participant gave is stored exactly once (an answer given just as the network went is resent on the new
-connection, and stored once whether or not the first send had arrived).
+connection, and stored once whether or not the first send had arrived). It runs on plain loopback and again
+through the shaping proxy with the poor network profile (backend/bench/netem: 250 +- 80 ms, 1% stalls,
+1 Mbit/s), where the drive view plays from its buffer.
 """
 
 from __future__ import annotations
@@ -12,10 +14,12 @@ from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 from playwright.sync_api import Browser, BrowserContext, Page, expect
 from sqlalchemy import select
 
+from backend.bench.netem import ShapingProxy, profile
 from backend.server.db.models import ClientEvent, Decision, Episode, Query, QueryStatus
 from tests.e2e.conftest import VIEWPORT, LiveServer, serve
 from tests.protocols import small_protocol
@@ -36,6 +40,17 @@ def offline_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveSer
     protocol.write_text(OFFLINE_STUDY, encoding="utf-8")
     with serve(folder, protocol) as server:
         yield server
+
+
+@pytest.fixture(params=["loopback", "poor"])
+def entry_url(request: pytest.FixtureRequest, offline_server: LiveServer) -> Iterator[str]:
+    """The study's entry on plain loopback, or through the shaping proxy with the poor profile."""
+    if request.param == "loopback":
+        yield offline_server.url
+        return
+    port = int(offline_server.url.rsplit(":", 1)[1])
+    with ShapingProxy(("127.0.0.1", port), profile(request.param), np.random.default_rng(18)) as proxy:
+        yield proxy.url
 
 
 def _time_left(page: Page) -> int:
@@ -59,19 +74,20 @@ def _drop_and_restore(page: Page, context: BrowserContext, screenshots: Path) ->
 
 
 def test_a_dropped_network_mid_drive_reconnects_resumes_and_loses_no_answer(
-    offline_server: LiveServer, browser: Browser, screenshots: Path
+    offline_server: LiveServer, entry_url: str, browser: Browser, screenshots: Path
 ):
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
-    page.goto(f"{offline_server.url}/s/offline")
+    page.goto(f"{entry_url}/s/offline")
     page.get_by_role("button", name="Start", exact=True).click()
     page.get_by_role("button", name="I agree to take part").click()
     expect(page.get_by_role("heading", level=1)).to_have_text("Car A: drive 1 of 1")
     page.get_by_role("button", name="Start the drive").click()
     expect(page.get_by_role("timer")).to_be_hidden(timeout=10_000)
     expect(page.locator(".drive-speed")).to_have_text(re.compile(r"^Speed: \d+ m/s \(\d+ km/h\)$"))
+    public_id = page.locator(".drive-host").get_attribute("data-episode")
 
     heading = page.get_by_role("heading", level=1)
     options = page.locator(".query:not([hidden]) .option-left:not([disabled])")
@@ -79,7 +95,7 @@ def test_a_dropped_network_mid_drive_reconnects_resumes_and_loses_no_answer(
     dropped = False
     started = time.monotonic()
     while (heading.text_content() or "") != "About this car: Car A":
-        assert time.monotonic() - started < 120, "the drive did not end"
+        assert time.monotonic() - started < 150, "the drive did not end"
         if options.count() > 0:
             page.keyboard.press("ArrowLeft")
             pressed += 1
@@ -99,7 +115,7 @@ def test_a_dropped_network_mid_drive_reconnects_resumes_and_loses_no_answer(
     context.close()
 
     with offline_server.database.session() as session:
-        episode = session.scalars(select(Episode)).one()
+        episode = session.scalars(select(Episode).where(Episode.public_id == public_id)).one()
         answered = session.execute(
             select(Decision.step_index, Decision.sub_index, Query.response_time_ms)
             .join(Query, Query.decision_id == Decision.id)
@@ -108,7 +124,9 @@ def test_a_dropped_network_mid_drive_reconnects_resumes_and_loses_no_answer(
         open_queries = session.scalars(
             select(Query).where(Query.episode_id == episode.id, Query.status != QueryStatus.ANSWERED)
         ).all()
-        reconnects = session.scalars(select(ClientEvent).where(ClientEvent.kind == "reconnect")).all()
+        reconnects = session.scalars(
+            select(ClientEvent).where(ClientEvent.kind == "reconnect", ClientEvent.episode_id == episode.id)
+        ).all()
     assert episode.status.value == "completed"
     assert episode.attempts >= 2  # the drive was resumed on a second connection
     assert len(reconnects) >= 1
