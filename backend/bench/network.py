@@ -29,16 +29,18 @@ from backend.bench.server import BenchServer
 PROFILE_NAMES = ("good", "typical", "poor")
 EPISODE_S = 20
 GAP_LIMIT_MS = 100.0
+QUERY_P = 0.3
 
 
-def protocol_text(episode_s: float) -> str:
-    """The bench's study: anonymous entry, one ``episode_s`` drive with the Random method (a few questions)."""
+def protocol_text(episode_s: float, query_p: float = QUERY_P) -> str:
+    """The bench's study: anonymous entry, one ``episode_s`` drive with the Random method asking at each step
+    with probability ``query_p``."""
     return textwrap.dedent(
         f"""\
         slug: netbench
         title: Network bench
         conditions:
-          - {{id: bench, method: random, p: 0.3}}
+          - {{id: bench, method: random, p: {query_p:g}}}
         episodes: {{per_condition: 1, duration_s: {episode_s:g}, seeds: [3], countdown_s: 1}}
         entry: {{prolific: false, links: false, anonymous: true}}
         consent: {{text: Bench.}}
@@ -112,13 +114,16 @@ def compare(server_port: int, name: str, seed: int, browser: Any) -> list[BenchC
     ]
 
 
-def run(profiles: Sequence[str] = PROFILE_NAMES, episode_s: float = EPISODE_S, seed: int = 0) -> BenchResult:
-    """Each profile driven with frames on arrival, then with the playout buffer (``episode_s`` drives)."""
+def run(
+    profiles: Sequence[str] = PROFILE_NAMES, episode_s: float = EPISODE_S, seed: int = 0, query_p: float = QUERY_P
+) -> BenchResult:
+    """Each profile driven with frames on arrival, then with the playout buffer (``episode_s`` drives, a
+    question at each step with probability ``query_p``)."""
     from playwright.sync_api import sync_playwright
 
     cases: list[BenchCase] = []
     with tempfile.TemporaryDirectory(prefix="interject-netbench-") as folder:
-        server = BenchServer(Path(folder), protocol_text(episode_s))
+        server = BenchServer(Path(folder), protocol_text(episode_s, query_p))
         try:
             with sync_playwright() as playwright:
                 browser = launch(playwright)
