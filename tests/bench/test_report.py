@@ -39,7 +39,7 @@ def test_the_table_names_every_case(capsys):
 
 
 def test_every_benchmark_module_is_registered_and_has_a_run():
-    modules = {path.stem for path in BENCH_DIR.glob("*.py")} - {"__init__", "report"}
+    modules = {path.stem for path in BENCH_DIR.glob("*.py")} - {"__init__", "report", "server"}  # two helpers
     assert set(BENCHMARKS) == modules
     for name, module in BENCHMARKS.items():
         assert module == f"backend.bench.{name}"

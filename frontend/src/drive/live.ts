@@ -1,6 +1,6 @@
 // The live drive view over the episode WebSocket (messages in ./protocol.ts, the server's side in
-// backend/server/episodes/runner.py): the stream drawn on a canvas as its frames arrive (15 per simulated
-// second, paced by the server), time left, the car's speed and its last action; when the car asks, both options with
+// backend/server/episodes/runner.py): the stream drawn on a canvas at 15 frames per simulated second from a
+// small playout buffer (or as the frames arrive: the PLAYOUT_KEY switch), time left, the car's speed and its last action; when the car asks, both options with
 // their labels and preview clips side by side, answered by click or the left/right arrow keys with the time
 // to answer; a lost connection says so, reconnects by itself and resumes the drive where the server left it.
 //
