@@ -20,6 +20,7 @@ from playwright.sync_api import Browser, BrowserContext, Page, expect
 from sqlalchemy import select
 
 from backend.bench.netem import ShapingProxy, profile
+from backend.bench.netem.participant import timing_marks
 from backend.server.db.models import ClientEvent, Decision, Episode, Query, QueryStatus
 from tests.e2e.conftest import VIEWPORT, LiveServer, serve
 from tests.protocols import small_protocol
@@ -86,7 +87,8 @@ def test_a_dropped_network_mid_drive_reconnects_resumes_and_loses_no_answer(
     expect(page.get_by_role("heading", level=1)).to_have_text("Car A: drive 1 of 1")
     page.get_by_role("button", name="Start the drive").click()
     expect(page.get_by_role("timer")).to_be_hidden(timeout=10_000)
-    expect(page.locator(".drive-speed")).to_have_text(re.compile(r"^Speed: \d+ m/s \(\d+ km/h\)$"))
+    # the first drive of a fresh server waits for its simulation worker: seconds on a busy machine
+    expect(page.locator(".drive-speed")).to_have_text(re.compile(r"^Speed: \d+ m/s \(\d+ km/h\)$"), timeout=30_000)
     public_id = page.locator(".drive-host").get_attribute("data-episode")
 
     heading = page.get_by_role("heading", level=1)
@@ -107,6 +109,11 @@ def test_a_dropped_network_mid_drive_reconnects_resumes_and_loses_no_answer(
             _drop_and_restore(page, context, screenshots)
         page.wait_for_timeout(100)
     assert dropped
+
+    # the drive view played from its buffer before the drop and again after the resumed connection
+    frames = [mark for mark in timing_marks(page) if mark["kind"] == "frame"]
+    assert frames and {mark["playout"] for mark in frames} == {"buffer"}
+    assert len({mark["run"] for mark in frames}) >= 2
 
     page.locator('[data-item="drove_well"]').get_by_text("Agree", exact=True).click()
     page.get_by_role("button", name="Continue").click()
