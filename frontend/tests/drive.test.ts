@@ -329,6 +329,36 @@ describe("liveDriveView", () => {
     expect(drawn).toHaveLength(4);
   });
 
+  it("plays out what was queued before a question, and drops what a lost connection left queued", async () => {
+    window.interjectDriveTimings?.clear();
+    const view = mount();
+    last().open();
+    last().text(hello());
+    view.start();
+    last().binary(frame(FrameKind.live, 14, 1)); // one frame: below the target of two
+    await flush();
+    last().text(QUERY); // the server waits for the answer: the run ends, so the lone frame plays
+    await vi.advanceTimersByTimeAsync(1000 / 15);
+    expect(drawn.filter((name) => name === "drive-canvas")).toHaveLength(1);
+    last().text({ type: "query_timeout", query_id: "q2-0" });
+    last().binary(frame(FrameKind.live, 0, 2)); // the next run's first frame, still filling up
+    await flush();
+    last().drop(1006, "");
+    await vi.advanceTimersByTimeAsync(150); // the reconnection's wait: no tick plays the stale frame
+    last().open();
+    last().text(hello({ resumed: true, step: 2, t_s: 2 }));
+    for (const index of [0, 1]) last().binary(frame(FrameKind.live, index, 3));
+    await vi.advanceTimersByTimeAsync(1000);
+    const marks = window.interjectDriveTimings?.entries().filter((mark) => mark.kind === "frame") ?? [];
+    expect(marks.map((mark) => [mark.step, mark.index])).toEqual([
+      [1, 14],
+      [3, 0],
+      [3, 1],
+    ]);
+    expect(new Set(marks.map((mark) => mark.run)).size).toBe(2);
+    view.destroy();
+  });
+
   it("draws on arrival when storage says so (the bench's before), else from the buffer", () => {
     expect(playoutMode()).toBe("buffer");
     window.localStorage.setItem(PLAYOUT_KEY, "arrival");
