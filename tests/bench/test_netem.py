@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from backend.bench.netem import PROFILES, NetworkProfile, ShapingProxy, profile
-from backend.bench.netem.proxy import PACKET_BYTES, LinkStats, _Direction
+from backend.bench.netem.proxy import PACKET_BYTES, LinkSchedule, LinkStats
 
 
-def _direction(shape: NetworkProfile, seed: int = 0) -> _Direction:
-    return _Direction(shape, np.random.default_rng(seed), LinkStats())
+def _direction(shape: NetworkProfile, seed: int = 0) -> LinkSchedule:
+    return LinkSchedule(shape, np.random.default_rng(seed), LinkStats())
 
 
 def test_the_named_profiles_are_the_issues():
@@ -97,7 +97,7 @@ def test_stalls_hold_everything_behind_them_and_follow_the_seed():
 
 def test_packets_are_counted_per_direction():
     stats = LinkStats()
-    link = _Direction(NetworkProfile("n", rtt_ms=10), np.random.default_rng(0), stats)
+    link = LinkSchedule(NetworkProfile("n", rtt_ms=10), np.random.default_rng(0), stats)
     link.schedule(0.0, 10)
     link.schedule(0.0, 20)
     assert (stats.bytes, stats.packets, stats.stalls) == (30, 2, 0)

@@ -34,7 +34,7 @@ class LinkStats:
     stalls: int = 0
 
 
-class _Direction:
+class LinkSchedule:
     """One direction of one connection: assigns each packet its delivery time (loop clock, seconds)."""
 
     def __init__(self, profile: NetworkProfile, rng: np.random.Generator, stats: LinkStats) -> None:
@@ -155,8 +155,8 @@ class ShapingProxy:
                 client_writer.close()
                 return
             up_rng, down_rng = self.rng.spawn(2)
-            up = _Direction(self.profile, up_rng, self.to_server)
-            down = _Direction(self.profile, down_rng, self.to_client)
+            up = LinkSchedule(self.profile, up_rng, self.to_server)
+            down = LinkSchedule(self.profile, down_rng, self.to_client)
             pumps = [
                 asyncio.create_task(self._pump(client_reader, server_writer, up)),
                 asyncio.create_task(self._pump(server_reader, client_writer, down)),
@@ -180,7 +180,7 @@ class ShapingProxy:
             if task is not None:
                 self._tasks.discard(task)
 
-    async def _pump(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, link: _Direction) -> None:
+    async def _pump(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, link: LinkSchedule) -> None:
         """Reads one side, delivers to the other at each packet's time; the end of input is passed on last."""
         loop = asyncio.get_running_loop()
         queue: asyncio.Queue[tuple[float, bytes | None]] = asyncio.Queue()
