@@ -64,7 +64,8 @@ test-ci-subset: setup
 scale-test: setup
 	INTERJECT_SCALE=1 $(VENV)/bin/pytest -m scale -s tests/deploy
 
-bench: setup
+# The network bench drives the browser app in Chromium: it needs the build.
+bench: setup frontend
 	$(VENV)/bin/interject bench $(BENCH)
 
 lint: setup $(NODE_STAMP)

@@ -21,10 +21,11 @@ from typing import Any
 import numpy as np
 
 from backend.bench.netem import ShapingProxy, profile
-from backend.bench.netem.participant import VIEWPORT, drive_first_car, launch, playout_script, timing_marks
+from backend.bench.netem.participant import CHROMIUM, VIEWPORT, drive_first_car, launch, playout_script, timing_marks
 from backend.bench.netem.timings import answer_to_ack, frame_gaps, percentile, query_to_previews
 from backend.bench.report import BenchCase, BenchResult
 from backend.bench.server import BenchServer
+from backend.server.settings import PROJECT_ROOT
 
 PROFILE_NAMES = ("good", "typical", "poor")
 EPISODE_S = 20
@@ -121,6 +122,10 @@ def run(
     question at each step with probability ``query_p``)."""
     from playwright.sync_api import sync_playwright
 
+    if not (PROJECT_ROOT / "frontend" / "dist" / "index.html").is_file():
+        raise SystemExit("the network bench drives the browser app: build it first (`make frontend`)")
+    if not Path(CHROMIUM).is_file():
+        raise SystemExit(f"the network bench needs Chromium at {CHROMIUM} (INTERJECT_E2E_CHROMIUM; make provision)")
     cases: list[BenchCase] = []
     with tempfile.TemporaryDirectory(prefix="interject-netbench-") as folder:
         server = BenchServer(Path(folder), protocol_text(episode_s, query_p))
