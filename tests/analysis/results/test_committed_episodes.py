@@ -32,9 +32,11 @@ def test_the_episode_table_aggregates_to_the_sweep_csv(sweep: Path) -> None:
     assert extra <= {("random", 0.0)}  # only the never-asking reference, run whether or not the grid has it
 
 
-def test_the_bot_reruns_comparison_is_both_seeds_tables_pooled(tmp_path: Path) -> None:
-    """``bot_reruns/compare/`` is what ``interject compare`` writes from the two seeds' tables, file for file."""
-    folder = RESULTS / "driving" / "bot_reruns"
+@pytest.mark.parametrize("reruns", ["bot_reruns", "bot_reruns_filtered"])
+def test_the_bot_reruns_comparison_is_both_seeds_tables_pooled(reruns: str, tmp_path: Path) -> None:
+    """``compare/`` is what ``interject compare`` writes from the two seeds' tables, file for file (without and
+    with the safety filter)."""
+    folder = RESULTS / "driving" / reruns
     tables = [read_episodes(folder / f"seed{seed}_episodes.csv") for seed in (7, 11)]
     write_comparison(pool_episodes(tables), tmp_path, [2.0, 4.0, 6.5], seed=0)
     for name in ("compare.csv", "crashes.csv", "differences.csv", "summary.md"):

@@ -2,7 +2,8 @@
 
 ``user_study_sim/`` is the run of the protocol calibrated over whole blocks with imperfect teachers (equal
 question budgets); ``user_study_sim/unequal_budgets/`` the earlier run of the per-drive calibration, kept for
-comparison and as a database from before the scenario-order migration."""
+comparison and as a database from before the scenario-order migration; ``user_study_sim/safety_filter/`` the
+current run repeated with the robot's safety filter on (a trial: not recalibrated for it)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from backend.server.db.migrate import current_revision, head_revision, upgrade_d
 
 RUN = Path(__file__).resolve().parents[3] / "analysis" / "results" / "user_study_sim"
 UNEQUAL = RUN / "unequal_budgets"
+SAFETY_FILTER = RUN / "safety_filter"
 #: the paper's budget per drive
 PAPER_BUDGET = 8.0
 #: every method's mean questions per drive within this fraction of it (the fair-evidence issue's 15%)
@@ -67,7 +69,9 @@ def test_every_method_asks_the_papers_budget(database: str) -> None:
     assert queries.groupby("position")["seed"].nunique().eq(5).all()
 
 
-@pytest.mark.parametrize("run", [RUN, UNEQUAL], ids=["equal_budgets", "unequal_budgets"])
+@pytest.mark.parametrize(
+    "run", [RUN, UNEQUAL, SAFETY_FILTER], ids=["equal_budgets", "unequal_budgets", "safety_filter"]
+)
 def test_the_report_regenerates_byte_for_byte(run: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
     committed = run / "report"
     out = tmp_path_factory.mktemp("report")
@@ -76,6 +80,21 @@ def test_the_report_regenerates_byte_for_byte(run: Path, tmp_path_factory: pytes
     assert names == sorted(p.name for p in out.iterdir())
     for name in names:
         assert (out / name).read_bytes() == (committed / name).read_bytes(), name
+
+
+def test_the_safety_filter_trial_is_the_main_runs_protocol_with_the_filter_and_crashes_nowhere(
+    database: str, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """The trial compares with the run one folder up: the same protocol text but for the filter's one line."""
+    trial = load_study(decompressed(SAFETY_FILTER, tmp_path_factory))
+    lines = trial.protocol_text.splitlines(keepends=True)
+    added = [line for line in lines if line.lstrip().startswith("safety_filter_steps:")]
+    assert len(added) == 1 and added[0].split("#")[0].split(":")[1].strip() == "2"
+    assert "".join(line for line in lines if line not in added) == load_study(database).protocol_text
+    drives = episode_metrics(trial)
+    assert len(trial["participants"]) == 22
+    crashed = drives[drives["metric"] == "crash_rate"]["value"]
+    assert len(crashed) == 22 * 15 and crashed.sum() == 0
 
 
 def test_the_database_from_before_the_scenario_order_migrates_and_reads_as_fixed_order(
