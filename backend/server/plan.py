@@ -1,9 +1,9 @@
 """A participant's plan: the sequence of pages the protocol and their condition order give.
 
-consent, instructions, pre-survey, practice, then per block its episodes and its survey, the final
-survey, and the completion page. The plan is a pure function of (protocol, order), so it is never
-stored: the participant's ``page_index`` says how far along it they are. Page ids are stable names
-(``block-2-episode-3``) that the browser and the stored answers share.
+consent, the screening (when the protocol has one), instructions, pre-survey, practice, then per block its
+episodes and its survey, the final survey, and the completion page. The plan is a pure function of (protocol,
+order), so it is never stored: the participant's ``page_index`` says how far along it they are. Page ids are
+stable names (``block-2-episode-3``) that the browser and the stored answers share.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from backend.server.protocol import ATTENTION_CHECK_ITEM_ID, LikertItem, Protoco
 
 class PageKind(enum.StrEnum):
     CONSENT = "consent"
+    SCREENING = "screening"
     INSTRUCTIONS = "instructions"
     SURVEY = "survey"
     EPISODE = "episode"
@@ -41,6 +42,8 @@ class Page:
 def build_plan(protocol: Protocol, order: Sequence[int]) -> list[Page]:
     """Every page of a participant whose blocks run the conditions ``order`` (0-based indices)."""
     pages = [Page("consent", PageKind.CONSENT)]
+    if protocol.screening is not None:  # right after consent: nobody answers anything before being screened
+        pages.append(Page("screening", PageKind.SCREENING))
     pages += [
         Page(f"instructions-{index + 1}", PageKind.INSTRUCTIONS, instructions_index=index)
         for index in range(len(protocol.instructions))

@@ -10,6 +10,8 @@ Three budgets, each configured in :class:`~backend.server.settings.Settings` in 
   token, an unknown link code). Once the budget is spent, *every* authentication from that address is
   refused until the window has room again, so guessing costs the guesser time, as fail2ban does.
 - ``events``: client events per participant (the HTTP batch route and the episode socket together).
+- ``screening``: connection-check requests per participant (pings and the fixed-size download), so a token
+  cannot turn the check into a bandwidth sink.
 
 Counters live in this process: behind a proxy with N instances each instance counts on its own (an address
 may reach N times a budget). A refusal is a :class:`~backend.server.errors.RateLimitedError` (429, with
@@ -37,6 +39,7 @@ class RateLimits:
         self.entries = settings.rate_limits("rate_limit_entries")
         self.failed_auth = settings.rate_limits("rate_limit_failed_auth")
         self.events = settings.rate_limits("rate_limit_events")
+        self.screening = settings.rate_limits("rate_limit_screening")
 
     def _retry_after_s(self, windows: list[RateLimitItem], *key: str) -> int:
         reset = max(self._limiter.get_window_stats(window, *key).reset_time for window in windows)
@@ -81,6 +84,16 @@ class RateLimits:
             count,
             "too many events in a short time; send them later",
             "too_many_events",
+        )
+
+    def spend_screening(self, participant_id: int) -> None:
+        """Count one connection-check request (ping or download) of a participant; 429 past the budget."""
+        self._spend(
+            self.screening,
+            ("screening", str(participant_id)),
+            1,
+            "too many connection checks in a short time; please wait a moment",
+            "too_many_checks",
         )
 
 

@@ -81,6 +81,21 @@ class ConsentPagePublic(BaseModel):
     decline_label: str
 
 
+class ScreeningPagePublic(BaseModel):
+    """The connection and device check: what the browser measures against, and the protocol's thresholds."""
+
+    kind: Literal["screening"] = "screening"
+    id: str
+    title: str
+    text: str
+    min_throughput_mbit_s: float
+    max_round_trip_ms: float
+    min_viewport_width_px: int
+    min_viewport_height_px: int
+    allow_touch_only: bool
+    download_bytes: int = Field(description="Size of the check's download (GET /participant/screening/download).")
+
+
 class InstructionsPagePublic(BaseModel):
     kind: Literal["instructions"] = "instructions"
     id: str
@@ -119,7 +134,12 @@ class CompletePagePublic(BaseModel):
 
 
 PagePublic = Annotated[
-    ConsentPagePublic | InstructionsPagePublic | SurveyPagePublic | EpisodePagePublic | CompletePagePublic,
+    ConsentPagePublic
+    | ScreeningPagePublic
+    | InstructionsPagePublic
+    | SurveyPagePublic
+    | EpisodePagePublic
+    | CompletePagePublic,
     Field(discriminator="kind"),
 ]
 
@@ -130,15 +150,30 @@ class CompletionPublic(BaseModel):
     redirect_url: str | None
 
 
+class ScreenedOutPublic(BaseModel):
+    """What a participant who failed the check sees, and (Prolific entries) where to go back to the platform."""
+
+    title: str
+    message: str
+    failed: list[Literal["round_trip", "throughput", "viewport", "touch_only"]] = Field(
+        description="Which requirements the check did not meet."
+    )
+    prolific: bool = Field(description="The participant came from Prolific (show the way back to it).")
+    return_url: str | None = Field(description="Where a Prolific participant goes from here (the protocol's).")
+
+
 class ParticipantStatePublic(BaseModel):
     participant_id: str = Field(description="Pseudonymous id (also in the exports).")
     study: StudyPublic
-    status: Literal["active", "completed", "declined"]
+    status: Literal["active", "completed", "declined", "screened_out"]
     page_index: int = Field(description="Position of the current page in ``pages``.")
     current_page_id: str
     pages: list[PagePublic]
     completion: CompletionPublic | None = Field(description="Present once the last page is reached.")
     declined_message: str | None = Field(description="Present when consent was declined.")
+    screened_out: ScreenedOutPublic | None = Field(
+        None, description="Present when the connection and device check was not passed."
+    )
 
 
 class EntryPublic(BaseModel):
@@ -157,6 +192,29 @@ class SurveyCreate(RequestModel):
         max_length=100, description="Answer per item id.", json_schema_extra={"additionalProperties": False}
     )
     page_time_ms: PageTime | None = None
+
+
+class ScreeningReportCreate(RequestModel):
+    """What the browser measured against this server; the server compares it with the protocol's thresholds."""
+
+    round_trip_ms: Annotated[float, Field(ge=0, le=600_000, strict=True)] = Field(
+        description="Median round trip of the check's pings [ms]."
+    )
+    throughput_mbit_s: Annotated[float, Field(ge=0, le=1_000_000, strict=True)] = Field(
+        description="Throughput of the check's download [Mbit/s]."
+    )
+    viewport_width_px: Annotated[int, Field(ge=1, le=100_000), NOT_A_BOOL] = Field(
+        description="The browser's viewport width [CSS px]."
+    )
+    viewport_height_px: Annotated[int, Field(ge=1, le=100_000), NOT_A_BOOL] = Field(
+        description="The browser's viewport height [CSS px]."
+    )
+    touch_only: StrictBool = Field(description="A touch screen and no fine pointer (mouse, trackpad).")
+    page_time_ms: PageTime | None = None
+
+
+class ScreeningPingPublic(BaseModel):
+    pong: Literal[True] = True
 
 
 class PageAckCreate(RequestModel):
@@ -275,6 +333,11 @@ class ParticipantAdminPublic(BaseModel):
     is_pilot: bool = Field(
         description="A pilot participant (a pilot link): outside counterbalancing and, by default, the analysis."
     )
+    screening_round_trip_ms: float | None = Field(None, description="Round trip the connection check measured [ms].")
+    screening_throughput_mbit_s: float | None = Field(None, description="Throughput the check measured [Mbit/s].")
+    screening_viewport: str | None = Field(None, description="Viewport at the check, 'width x height' [CSS px].")
+    screening_touch_only: bool | None = Field(None, description="A touch-only device at the check.")
+    screening_failed: str | None = Field(None, description="What the check failed (screened out), comma-separated.")
     entered_at: datetime
     last_seen_at: datetime
     completed_at: datetime | None

@@ -132,6 +132,11 @@ class Settings(BaseSettings):
     rate_limit_events: str = Field(
         "300/minute", description="Client events one participant may send (HTTP and WebSocket together); then 429."
     )
+    rate_limit_screening: str = Field(
+        "60/minute;300/hour",
+        description="Connection-check requests (pings and downloads) one participant may make; then 429. A check "
+        "takes six.",
+    )
     max_events_per_participant: int = Field(
         5000, ge=100, le=1_000_000, description="Client events stored per participant at most; later ones get 429."
     )
@@ -166,7 +171,7 @@ class Settings(BaseSettings):
             )
         return value
 
-    @field_validator("rate_limit_entries", "rate_limit_failed_auth", "rate_limit_events")
+    @field_validator("rate_limit_entries", "rate_limit_failed_auth", "rate_limit_events", "rate_limit_screening")
     @classmethod
     def _parsable_rate_limits(cls, value: str) -> str:
         return _rate_limits(value)

@@ -60,7 +60,7 @@ def test_every_admin_route_needs_the_admin_token(client: TestClient, small_app: 
 
 def test_progress_balance_and_participants(client: TestClient, walked: list[Walk]):
     detail = client.get(f"{ADMIN}/studies/small", headers=admin_headers()).json()
-    assert detail["participants"] == {"active": 1, "completed": 3, "declined": 0, "dropped": 0}
+    assert detail["participants"] == {"active": 1, "completed": 3, "declined": 0, "dropped": 0, "screened_out": 0}
     assert [(o["completed"], o["active"]) for o in detail["orders"]] == [(1, 0), (1, 0), (1, 0), (0, 1), (0, 0), (0, 0)]
     assert {c["condition_id"]: c["blocks_rated"] for c in detail["condition_progress"]} == {
         "ours": 3,

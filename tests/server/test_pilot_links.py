@@ -66,8 +66,8 @@ def test_a_completed_pilot_leaves_counterbalancing_and_the_dashboard_counts_as_t
     assert _order_of(small_app, second.json()["state"]["participant_id"]) == 1  # the pilot's order is still free
 
     detail = client.get(f"{ADMIN}/studies/small", headers=admin_headers()).json()
-    assert detail["participants"] == {"active": 1, "completed": 1, "declined": 0, "dropped": 0}
-    assert detail["pilots"] == {"active": 0, "completed": 1, "declined": 0, "dropped": 0}
+    assert detail["participants"] == {"active": 1, "completed": 1, "declined": 0, "dropped": 0, "screened_out": 0}
+    assert detail["pilots"] == {"active": 0, "completed": 1, "declined": 0, "dropped": 0, "screened_out": 0}
     assert [(o["completed"], o["active"]) for o in detail["orders"]][:3] == [(1, 0), (0, 1), (0, 0)]
     assert {c["condition_id"]: c["blocks_rated"] for c in detail["condition_progress"]} == dict.fromkeys(
         ("ours", "uncertainty", "random"), 1

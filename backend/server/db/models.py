@@ -41,6 +41,7 @@ class ParticipantStatus(enum.StrEnum):
     COMPLETED = "completed"
     DECLINED = "declined"
     DROPPED = "dropped"
+    SCREENED_OUT = "screened_out"
 
 
 class SurveyKind(enum.StrEnum):
@@ -111,7 +112,8 @@ class Participant(Base):
         String(64), unique=True, comment="sha256 of the participant's current bearer token (the token is not kept)."
     )
     status: Mapped[ParticipantStatus] = mapped_column(
-        _enum(ParticipantStatus, "participant_status"), comment="active, completed, declined or dropped."
+        _enum(ParticipantStatus, "participant_status"),
+        comment="active, completed, declined, dropped or screened_out (failed the connection and device check).",
     )
     order_index: Mapped[int] = mapped_column(Integer, comment="Row of the counterbalancing design (0-based).")
     scenario_order_index: Mapped[int] = mapped_column(
@@ -146,6 +148,30 @@ class Participant(Base):
             "analysis unless asked for."
         ),
     )
+
+    screening_round_trip_ms: Mapped[float | None] = mapped_column(
+        Float, comment="Median round trip the connection check measured against the server [ms] (empty: no check)."
+    )
+    screening_throughput_mbit_s: Mapped[float | None] = mapped_column(
+        Float, comment="Download throughput the connection check measured from the server [Mbit/s]."
+    )
+    screening_viewport_width_px: Mapped[int | None] = mapped_column(
+        Integer, comment="Browser viewport width at the check [CSS px]."
+    )
+    screening_viewport_height_px: Mapped[int | None] = mapped_column(
+        Integer, comment="Browser viewport height at the check [CSS px]."
+    )
+    screening_touch_only: Mapped[bool | None] = mapped_column(
+        Boolean, comment="The device had a touch screen and no fine pointer (mouse, trackpad) at the check."
+    )
+    screening_failed: Mapped[str | None] = mapped_column(
+        String(100),
+        comment=(
+            "What the check failed, comma-separated (round_trip, throughput, viewport, touch_only); empty when it"
+            " passed or did not run."
+        ),
+    )
+    screened_at: Mapped[datetime | None] = mapped_column(UTCDateTime, comment="When the check was reported [UTC].")
 
     study: Mapped[Study] = relationship(back_populates="participants")
     assignments: Mapped[list[ConditionAssignment]] = relationship(

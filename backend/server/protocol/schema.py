@@ -316,6 +316,57 @@ class Completion(ProtocolModel):
     redirect_url: HttpUrl | None = Field(None, description="Where the browser goes at the end (e.g. Prolific's).")
 
 
+class ScreenedOut(ProtocolModel):
+    """What a participant who fails the screening sees, and where a Prolific participant goes from there."""
+
+    title: ShortText = "Sorry, this study cannot run here"
+    message: LongText = (
+        "This study needs a faster connection or a different device than the one you are using, so it cannot"
+        " continue. Thank you for your time."
+    )
+    prolific_redirect_url: HttpUrl | None = Field(
+        None,
+        description=(
+            "Where a Prolific participant who fails goes (Prolific's completion URL of a screened-out path, e.g."
+            " https://app.prolific.com/submissions/complete?cc=CODE); none: they are asked to return the study on"
+            " Prolific."
+        ),
+    )
+
+
+class Screening(ProtocolModel):
+    """The connection and device check a participant passes after consent, before anything is driven.
+
+    The browser measures the round trip and the throughput against this server (its ping and download routes)
+    and reports them with its viewport and whether it has only a touch screen; the server compares them with
+    these thresholds. A participant who fails is screened out: stored with the figures, shown ``screened_out``,
+    and no longer holding a counterbalancing slot. The defaults are SHARPIE's (1 Mbit/s, 200 ms).
+    """
+
+    min_throughput_mbit_s: float = Field(
+        1.0, gt=0, le=10_000, description="Least download throughput measured against the server [Mbit/s]."
+    )
+    max_round_trip_ms: float = Field(
+        200.0, gt=0, le=60_000, description="Most median round trip of the check's pings [ms]."
+    )
+    min_viewport_width_px: int = Field(
+        360, ge=1, le=20_000, description="Narrowest browser viewport (CSS pixels) that may take part [px]."
+    )
+    min_viewport_height_px: int = Field(
+        480, ge=1, le=20_000, description="Lowest browser viewport (CSS pixels) that may take part [px]."
+    )
+    allow_touch_only: bool = Field(
+        False,
+        description="Let devices with only a touch screen (no mouse or trackpad: phones, tablets) take part.",
+    )
+    title: ShortText = "Checking your connection"
+    text: LongText = (
+        "Before the drives start we check that your connection and screen can show them smoothly. This takes a"
+        " few seconds."
+    )
+    screened_out: ScreenedOut = ScreenedOut()
+
+
 # ---- the protocol -----------------------------------------------------------------------------------------
 
 
@@ -344,6 +395,9 @@ class Protocol(ProtocolModel):
     query_timeout: QueryTimeout = QueryTimeout()
     hypotheses: Hypotheses = Hypotheses()
     completion: Completion = Completion()
+    screening: Screening | None = Field(
+        None, description="A connection and device check after consent (none: no check, everyone may take part)."
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> Protocol:

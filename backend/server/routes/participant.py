@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Path, Response
 
 from backend.server.deps import ClientDep, NowDep, ParticipantDep, SessionDep, StateDep
 from backend.server.errors import ERROR_RESPONSES
@@ -17,10 +17,12 @@ from backend.server.schemas import (
     EpisodePublic,
     PageAckCreate,
     ParticipantStatePublic,
+    ScreeningPingPublic,
+    ScreeningReportCreate,
     StudyPublic,
     SurveyCreate,
 )
-from backend.server.services import entry, events, progress, views
+from backend.server.services import entry, events, progress, screening, views
 from backend.server.services.episodes import participant_episode
 from backend.server.services.studies import get_study
 
@@ -80,6 +82,34 @@ def get_participant_state(ctx: ParticipantDep, session: SessionDep) -> Participa
 def give_consent(body: ConsentCreate, ctx: ParticipantDep, session: SessionDep, now: NowDep) -> ParticipantStatePublic:
     """Agree to take part, or decline (which ends the study for this participant)."""
     progress.give_consent(session, ctx, body, now)
+    return views.participant_state(session, ctx)
+
+
+@router.get("/participant/screening/ping", response_model=ScreeningPingPublic)
+def ping_screening(ctx: ParticipantDep, state: StateDep) -> ScreeningPingPublic:
+    """The connection check's round trip: as small an answer as the API gives (counted against its budget)."""
+    state.limits.spend_screening(ctx.participant.id)
+    return ScreeningPingPublic()
+
+
+@router.get(
+    "/participant/screening/download",
+    response_class=Response,
+    responses={200: {"content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}}}},
+)
+def download_screening(ctx: ParticipantDep, state: StateDep) -> Response:
+    """The connection check's throughput: a fixed block of incompressible bytes (counted against its budget)."""
+    state.limits.spend_screening(ctx.participant.id)
+    return Response(screening.DOWNLOAD_PAYLOAD, media_type="application/octet-stream")
+
+
+@router.post("/participant/screening", response_model=ParticipantStatePublic)
+def report_screening(
+    body: ScreeningReportCreate, ctx: ParticipantDep, session: SessionDep, now: NowDep
+) -> ParticipantStatePublic:
+    """Report the connection check's figures: passing moves on; failing screens the participant out for good."""
+    screening.submit_report(ctx, body, now)
+    session.commit()
     return views.participant_state(session, ctx)
 
 

@@ -191,12 +191,22 @@ def list_participants(
                 attention_check_passed=participant.attention_check_passed,
                 is_synthetic=participant.is_synthetic,
                 is_pilot=participant.is_pilot,
+                screening_round_trip_ms=participant.screening_round_trip_ms,
+                screening_throughput_mbit_s=participant.screening_throughput_mbit_s,
+                screening_viewport=_viewport(participant),
+                screening_touch_only=participant.screening_touch_only,
+                screening_failed=participant.screening_failed,
                 entered_at=participant.entered_at,
                 last_seen_at=participant.last_seen_at,
                 completed_at=participant.completed_at,
             )
         )
     return rows
+
+
+def _viewport(participant: Participant) -> str | None:
+    width, height = participant.screening_viewport_width_px, participant.screening_viewport_height_px
+    return None if width is None or height is None else f"{width} x {height}"
 
 
 def create_links(

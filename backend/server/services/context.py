@@ -39,6 +39,10 @@ class ParticipantContext:
         status = self.participant.status
         if status == ParticipantStatus.DECLINED:
             raise ConflictError("consent was declined; the study cannot be continued", code="consent_declined")
+        if status == ParticipantStatus.SCREENED_OUT:
+            raise ConflictError(
+                "the connection and device check was not passed; the study cannot be continued", code="screened_out"
+            )
         if index > self.participant.page_index:
             raise ConflictError(
                 f"page {self.plan[index].id!r} is not open yet; the current page is {self.current_page.id!r}",

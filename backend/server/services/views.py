@@ -17,11 +17,13 @@ from backend.server.schemas import (
     InstructionsPagePublic,
     PagePublic,
     ParticipantStatePublic,
+    ScreeningPagePublic,
     StudyPublic,
     SurveyPagePublic,
 )
 from backend.server.services.context import ParticipantContext
 from backend.server.services.episodes import episodes_by_page
+from backend.server.services.screening import DOWNLOAD_BYTES, screened_out_public
 
 
 def study_public(study: Study, protocol: Protocol) -> StudyPublic:
@@ -45,6 +47,19 @@ def _page_public(ctx: ParticipantContext, page: Page, episodes: dict[str, Episod
             text=consent.text,
             agree_label=consent.agree_label,
             decline_label=consent.decline_label,
+        )
+    if page.kind is PageKind.SCREENING and protocol.screening is not None:
+        screening = protocol.screening
+        return ScreeningPagePublic(
+            id=page.id,
+            title=screening.title,
+            text=screening.text,
+            min_throughput_mbit_s=screening.min_throughput_mbit_s,
+            max_round_trip_ms=screening.max_round_trip_ms,
+            min_viewport_width_px=screening.min_viewport_width_px,
+            min_viewport_height_px=screening.min_viewport_height_px,
+            allow_touch_only=screening.allow_touch_only,
+            download_bytes=DOWNLOAD_BYTES,
         )
     if page.kind is PageKind.INSTRUCTIONS and page.instructions_index is not None:
         info = protocol.instructions[page.instructions_index]
@@ -81,11 +96,18 @@ def participant_state(session: Session, ctx: ParticipantContext) -> ParticipantS
     participant = ctx.participant
     completed = participant.status == ParticipantStatus.COMPLETED
     declined = participant.status == ParticipantStatus.DECLINED
+    screened_out = screened_out_public(ctx)
     completion = ctx.protocol.completion
     return ParticipantStatePublic(
         participant_id=participant.public_id,
         study=study_public(ctx.study, ctx.protocol),
-        status="completed" if completed else "declined" if declined else "active",
+        status="completed"
+        if completed
+        else "declined"
+        if declined
+        else "screened_out"
+        if screened_out is not None
+        else "active",
         page_index=participant.page_index,
         current_page_id=ctx.current_page.id,
         pages=[_page_public(ctx, page, episodes) for page in ctx.plan],
@@ -97,6 +119,7 @@ def participant_state(session: Session, ctx: ParticipantContext) -> ParticipantS
         if completed
         else None,
         declined_message=ctx.protocol.consent.declined_message if declined else None,
+        screened_out=screened_out,
     )
 
 

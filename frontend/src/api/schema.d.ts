@@ -102,6 +102,66 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/participant/screening/ping": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Ping Screening
+         * @description The connection check's round trip: as small an answer as the API gives (counted against its budget).
+         */
+        get: operations["ping_screening"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/participant/screening/download": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Download Screening
+         * @description The connection check's throughput: a fixed block of incompressible bytes (counted against its budget).
+         */
+        get: operations["download_screening"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/participant/screening": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Report Screening
+         * @description Report the connection check's figures: passing moves on; failing screens the participant out for good.
+         */
+        post: operations["report_screening"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/participant/pages/{page_id}/ack": {
         parameters: {
             query?: never;
@@ -873,6 +933,31 @@ export interface components {
              */
             is_pilot: boolean;
             /**
+             * Screening Round Trip Ms
+             * @description Round trip the connection check measured [ms].
+             */
+            screening_round_trip_ms?: number | null;
+            /**
+             * Screening Throughput Mbit S
+             * @description Throughput the check measured [Mbit/s].
+             */
+            screening_throughput_mbit_s?: number | null;
+            /**
+             * Screening Viewport
+             * @description Viewport at the check, 'width x height' [CSS px].
+             */
+            screening_viewport?: string | null;
+            /**
+             * Screening Touch Only
+             * @description A touch-only device at the check.
+             */
+            screening_touch_only?: boolean | null;
+            /**
+             * Screening Failed
+             * @description What the check failed (screened out), comma-separated.
+             */
+            screening_failed?: string | null;
+            /**
              * Entered At
              * Format: date-time
              */
@@ -897,7 +982,7 @@ export interface components {
              * Status
              * @enum {string}
              */
-            status: "active" | "completed" | "declined";
+            status: "active" | "completed" | "declined" | "screened_out";
             /**
              * Page Index
              * @description Position of the current page in ``pages``.
@@ -906,7 +991,7 @@ export interface components {
             /** Current Page Id */
             current_page_id: string;
             /** Pages */
-            pages: (components["schemas"]["ConsentPagePublic"] | components["schemas"]["InstructionsPagePublic"] | components["schemas"]["SurveyPagePublic"] | components["schemas"]["EpisodePagePublic"] | components["schemas"]["CompletePagePublic"])[];
+            pages: (components["schemas"]["ConsentPagePublic"] | components["schemas"]["ScreeningPagePublic"] | components["schemas"]["InstructionsPagePublic"] | components["schemas"]["SurveyPagePublic"] | components["schemas"]["EpisodePagePublic"] | components["schemas"]["CompletePagePublic"])[];
             /** @description Present once the last page is reached. */
             completion: components["schemas"]["CompletionPublic"] | null;
             /**
@@ -914,6 +999,107 @@ export interface components {
              * @description Present when consent was declined.
              */
             declined_message: string | null;
+            /** @description Present when the connection and device check was not passed. */
+            screened_out?: components["schemas"]["ScreenedOutPublic"] | null;
+        };
+        /**
+         * ScreenedOutPublic
+         * @description What a participant who failed the check sees, and (Prolific entries) where to go back to the platform.
+         */
+        ScreenedOutPublic: {
+            /** Title */
+            title: string;
+            /** Message */
+            message: string;
+            /**
+             * Failed
+             * @description Which requirements the check did not meet.
+             */
+            failed: ("round_trip" | "throughput" | "viewport" | "touch_only")[];
+            /**
+             * Prolific
+             * @description The participant came from Prolific (show the way back to it).
+             */
+            prolific: boolean;
+            /**
+             * Return Url
+             * @description Where a Prolific participant goes from here (the protocol's).
+             */
+            return_url: string | null;
+        };
+        /**
+         * ScreeningPagePublic
+         * @description The connection and device check: what the browser measures against, and the protocol's thresholds.
+         */
+        ScreeningPagePublic: {
+            /**
+             * @description discriminator enum property added by openapi-typescript
+             * @enum {string}
+             */
+            kind: "screening";
+            /** Id */
+            id: string;
+            /** Title */
+            title: string;
+            /** Text */
+            text: string;
+            /** Min Throughput Mbit S */
+            min_throughput_mbit_s: number;
+            /** Max Round Trip Ms */
+            max_round_trip_ms: number;
+            /** Min Viewport Width Px */
+            min_viewport_width_px: number;
+            /** Min Viewport Height Px */
+            min_viewport_height_px: number;
+            /** Allow Touch Only */
+            allow_touch_only: boolean;
+            /**
+             * Download Bytes
+             * @description Size of the check's download (GET /participant/screening/download).
+             */
+            download_bytes: number;
+        };
+        /** ScreeningPingPublic */
+        ScreeningPingPublic: {
+            /**
+             * Pong
+             * @default true
+             * @constant
+             */
+            pong: true;
+        };
+        /**
+         * ScreeningReportCreate
+         * @description What the browser measured against this server; the server compares it with the protocol's thresholds.
+         */
+        ScreeningReportCreate: {
+            /**
+             * Round Trip Ms
+             * @description Median round trip of the check's pings [ms].
+             */
+            round_trip_ms: number;
+            /**
+             * Throughput Mbit S
+             * @description Throughput of the check's download [Mbit/s].
+             */
+            throughput_mbit_s: number;
+            /**
+             * Viewport Width Px
+             * @description The browser's viewport width [CSS px].
+             */
+            viewport_width_px: number;
+            /**
+             * Viewport Height Px
+             * @description The browser's viewport height [CSS px].
+             */
+            viewport_height_px: number;
+            /**
+             * Touch Only
+             * @description A touch screen and no fine pointer (mouse, trackpad).
+             */
+            touch_only: boolean;
+            /** Page Time Ms */
+            page_time_ms?: number | null;
         };
         /** StudyAdminPublic */
         StudyAdminPublic: {
@@ -1435,6 +1621,286 @@ export interface operations {
         requestBody: {
             content: {
                 "application/json": components["schemas"]["ConsentCreate"];
+            };
+        };
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ParticipantStatePublic"];
+                };
+            };
+            /** @description Malformed request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Missing or unknown token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Not found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description The request did not arrive in time */
+            408: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Conflict with the stored state */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Request body too large */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Invalid input */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Too many requests (see Retry-After) */
+            429: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+        };
+    };
+    ping_screening: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ScreeningPingPublic"];
+                };
+            };
+            /** @description Malformed request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Missing or unknown token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Not found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description The request did not arrive in time */
+            408: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Conflict with the stored state */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Request body too large */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Invalid input */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Too many requests (see Retry-After) */
+            429: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+        };
+    };
+    download_screening: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/octet-stream": string;
+                };
+            };
+            /** @description Malformed request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Missing or unknown token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Not found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description The request did not arrive in time */
+            408: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Conflict with the stored state */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Request body too large */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Invalid input */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Too many requests (see Retry-After) */
+            429: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+        };
+    };
+    report_screening: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["ScreeningReportCreate"];
             };
         };
         responses: {

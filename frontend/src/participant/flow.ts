@@ -6,6 +6,7 @@ import type { Answers, EpisodePage, Page, ParticipantState, StudyPublic, SurveyP
 import type { DriveMount } from "../drive/boundary";
 import { liveDriveView } from "../drive/live";
 import { episodePage } from "../pages/episode";
+import { screenedOutPage, screeningPage } from "../pages/screening";
 import { completePage, consentPage, declinedPage, instructionsPage } from "../pages/simple";
 import { surveyForm } from "../pages/survey";
 import { loadEntry, saveEntry } from "../storage";
@@ -13,6 +14,7 @@ import { h } from "../ui/dom";
 import { progressBar } from "../ui/progress";
 import { ANONYMOUS, type UrlEntry, entryFromUrl, withoutCode } from "./entry";
 import { EventLog } from "./events";
+import { type DeviceFacts, deviceFacts, measure } from "./screening";
 
 const EVENT_FLUSH_MS = 10_000;
 const REDIRECT_DELAY_MS = 3000;
@@ -23,6 +25,8 @@ export interface FlowOptions {
   redirect?: (url: string) => void;
   /** Called once entered: takes a link code out of the address bar and the history. */
   forgetCode?: () => void;
+  /** The viewport and pointer the connection check reports (this browser's by default). */
+  device?: () => DeviceFacts;
 }
 
 function replaceUrlWithoutCode(): void {
@@ -40,6 +44,7 @@ export class ParticipantFlow {
   private readonly mountDrive: DriveMount;
   private readonly redirect: (url: string) => void;
   private readonly forgetCode: () => void;
+  private readonly device: () => DeviceFacts;
   readonly events: EventLog;
   private alert: HTMLElement = h("div");
 
@@ -53,6 +58,7 @@ export class ParticipantFlow {
     this.redirect =
       options.redirect ?? ((url) => window.setTimeout(() => window.location.assign(url), REDIRECT_DELAY_MS));
     this.forgetCode = options.forgetCode ?? replaceUrlWithoutCode;
+    this.device = options.device ?? deviceFacts;
     this.events = new EventLog((events) =>
       this.token ? call(this.api.POST("/api/v1/participant/events", { body: { events } })) : Promise.reject(),
     );
@@ -216,6 +222,10 @@ export class ParticipantFlow {
       this.frame("Thank you", declinedPage(state.declined_message ?? "You chose not to take part."), state);
       return;
     }
+    if (state.status === "screened_out" && state.screened_out) {
+      this.frame(state.screened_out.title, screenedOutPage(state.screened_out), state);
+      return;
+    }
     const page = state.pages[state.page_index];
     if (page === undefined) {
       this.frame("Something is wrong", h("p", {}, "The study's plan has no current page."), state);
@@ -261,6 +271,19 @@ export class ParticipantFlow {
         );
         return;
       }
+      case "screening":
+        this.frame(
+          page.title,
+          screeningPage(page, () =>
+            this.act(async () => {
+              const report = await measure(this.api, this.device());
+              const body = { ...report, page_time_ms: this.pageTime() };
+              this.show(await call(this.api.POST("/api/v1/participant/screening", { body })));
+            }),
+          ),
+          state,
+        );
+        return;
       case "survey":
         this.renderSurvey(page, state);
         return;
