@@ -1,6 +1,6 @@
 // Entry parsing, client-event batching, the countdown, the progress bar and the dashboard's wording.
 import { describe, expect, it } from "vitest";
-import { EXPORT_TABLES, countsText, describePage, entryText, isLive } from "../src/admin/format";
+import { EXPORT_TABLES, countsText, describePage, entryText, isLive, screeningText } from "../src/admin/format";
 import type { ClientEvent } from "../src/api/types";
 import { entryFromUrl, withoutCode } from "../src/participant/entry";
 import { EventLog, eventId } from "../src/participant/events";
@@ -140,11 +140,21 @@ describe("dashboard wording", () => {
     expect(describePage("block-1-survey")).toBe("Block 1 survey");
     expect(describePage("pre-survey")).toBe("Pre-survey");
     expect(describePage("complete")).toBe("Debrief (done)");
+    expect(describePage("screening")).toBe("Connection check");
   });
 
   it("labels simulated participants as synthetic", () => {
     expect(entryText("link", true)).toBe("link, synthetic (bot)");
     expect(entryText("prolific", false)).toBe("prolific");
+  });
+
+  it("gives the connection check's figures, and what failed", () => {
+    expect(screeningText({})).toBe("—");
+    const passed = { screening_round_trip_ms: 37.6, screening_throughput_mbit_s: 12.46, screening_viewport: "1280 x 720" };
+    expect(screeningText({ ...passed, screening_touch_only: false, screening_failed: null })).toBe("38 ms, 12.5 Mbit/s, 1280 x 720");
+    expect(
+      screeningText({ ...passed, screening_touch_only: true, screening_failed: "round_trip,touch_only" }),
+    ).toBe("38 ms, 12.5 Mbit/s, 1280 x 720, touch only; failed: round_trip, touch_only");
   });
 
   it("counts by status without zeros", () => {

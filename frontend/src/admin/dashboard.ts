@@ -13,6 +13,7 @@ import {
   entryText,
   isLive,
   numberText,
+  screeningText,
   timeText,
 } from "./format";
 
@@ -318,7 +319,7 @@ export class Dashboard {
   private participantTable(caption: string, participants: Participant[], empty?: string): HTMLElement {
     return table(
       caption,
-      ["Participant", "Entry", "External id", "Status", "Order", "Where", "Entries", "Attention check", "Entered", "Last seen"],
+      ["Participant", "Entry", "External id", "Status", "Order", "Where", "Entries", "Attention check", "Connection check", "Entered", "Last seen"],
       participants.map((p) => [
         h("code", {}, p.participant_id),
         p.is_synthetic ? h("strong", { class: "synthetic" }, entryText(p.entry_kind, true)) : p.entry_kind,
@@ -328,6 +329,7 @@ export class Dashboard {
         `${describePage(p.current_page_id)} (${p.page_index + 1} of ${p.pages_total})`,
         p.entry_count,
         p.attention_check_passed === null ? "—" : p.attention_check_passed ? "passed" : "failed",
+        screeningText(p),
         timeText(p.entered_at),
         timeText(p.last_seen_at),
       ]),

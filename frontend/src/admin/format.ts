@@ -38,12 +38,30 @@ export function describePage(pageId: string): string {
   if (instructions) return `Instructions ${instructions[1]}`;
   const names: Record<string, string> = {
     consent: "Consent",
+    screening: "Connection check",
     "pre-survey": "Pre-survey",
     practice: "Practice drive",
     "final-survey": "Final survey",
     complete: "Debrief (done)",
   };
   return names[pageId] ?? pageId;
+}
+
+/** The connection check's figures: "38 ms, 12.5 Mbit/s, 1280 x 720", with "touch only" and what failed. */
+export function screeningText(participant: {
+  screening_round_trip_ms?: number | null;
+  screening_throughput_mbit_s?: number | null;
+  screening_viewport?: string | null;
+  screening_touch_only?: boolean | null;
+  screening_failed?: string | null;
+}): string {
+  const rtt = participant.screening_round_trip_ms;
+  const rate = participant.screening_throughput_mbit_s;
+  if (rtt === null || rtt === undefined || rate === null || rate === undefined) return "—";
+  const parts = [`${Math.round(rtt)} ms`, `${rate.toFixed(1)} Mbit/s`, participant.screening_viewport ?? "?"];
+  if (participant.screening_touch_only) parts.push("touch only");
+  const failed = participant.screening_failed;
+  return failed ? `${parts.join(", ")}; failed: ${failed.split(",").join(", ")}` : parts.join(", ");
 }
 
 /** "3 active, 1 completed" from counts by status (zeros left out). */

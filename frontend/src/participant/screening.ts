@@ -62,7 +62,7 @@ export async function measure(
   const started = clock.now();
   const body = await call(api.GET("/api/v1/participant/screening/download", { parseAs: "arrayBuffer" }));
   const elapsed = clock.now() - started;
-  const bytes = body instanceof ArrayBuffer ? body.byteLength : 0;
+  const bytes = body.byteLength;
   return {
     round_trip_ms: Math.round(roundTrip * 10) / 10,
     throughput_mbit_s: Math.round(throughputMbitS(bytes, elapsed, roundTrip) * 1000) / 1000,
