@@ -127,6 +127,8 @@ class Bot:
         try:
             if page["kind"] == "consent":
                 return await self.client.consent(token, page_time)
+            if page["kind"] == "screening":
+                return await self.client.screen(token, page_time)
             if page["kind"] == "instructions":
                 return await self.client.acknowledge(token, page["id"], page_time)
             if page["kind"] == "survey":

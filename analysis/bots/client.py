@@ -8,7 +8,9 @@ the server's).
 
 from __future__ import annotations
 
+import statistics
 import struct
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -101,6 +103,30 @@ class StudyClient:
         return await self._call(
             "POST", f"/api/v1/participant/pages/{page_id}/ack", token, {"page_time_ms": page_time_ms}
         )
+
+    async def screen(self, token: str, page_time_ms: float, pings: int = 5) -> JSON:
+        """The connection check as the browser runs it: the median round trip of ``pings`` pings and the
+        download's throughput (one round trip taken off), measured for real; a desktop viewport, no touch."""
+        headers = {"Authorization": f"Bearer {token}"}
+        trips = []
+        for _ in range(pings):
+            sent = time.perf_counter()
+            (await self.http.get("/api/v1/participant/screening/ping", headers=headers)).raise_for_status()
+            trips.append((time.perf_counter() - sent) * 1000)
+        round_trip_ms = statistics.median(trips)
+        started = time.perf_counter()
+        download = await self.http.get("/api/v1/participant/screening/download", headers=headers)
+        download.raise_for_status()
+        transfer_ms = max((time.perf_counter() - started) * 1000 - round_trip_ms, 1.0)
+        body = {
+            "round_trip_ms": round(round_trip_ms, 3),
+            "throughput_mbit_s": round(len(download.content) * 8 / (transfer_ms * 1000), 3),
+            "viewport_width_px": 1280,
+            "viewport_height_px": 720,
+            "touch_only": False,
+            "page_time_ms": page_time_ms,
+        }
+        return await self._call("POST", "/api/v1/participant/screening", token, body)
 
     async def submit(self, token: str, page_id: str, answers: JSON, page_time_ms: float) -> JSON:
         body = {"answers": answers, "page_time_ms": page_time_ms}

@@ -23,6 +23,15 @@ from backend.server.services.episodes import finish_episode
 from backend.server.services.studies import ProtocolCache
 from tests.server.stream_client import Drive, drive
 
+GOOD_CONNECTION = {
+    "round_trip_ms": 20.0,
+    "throughput_mbit_s": 50.0,
+    "viewport_width_px": 1280,
+    "viewport_height_px": 720,
+    "touch_only": False,
+}
+"""The connection check's report of a desktop browser on a good network (protocols with a screening page)."""
+
 
 @dataclass
 class Walk:
@@ -109,6 +118,8 @@ def walk_participant(
             response = client.post(
                 "/api/v1/participant/consent", json={"agree": True, "page_time_ms": 1200}, headers=headers
             )
+        elif page["kind"] == "screening":
+            response = client.post("/api/v1/participant/screening", json=GOOD_CONNECTION, headers=headers)
         elif page["kind"] == "instructions":
             response = client.post(f"/api/v1/participant/pages/{page['id']}/ack", json={}, headers=headers)
         elif page["kind"] == "survey":

@@ -1,6 +1,6 @@
-"""The bots against a real ``interject serve`` (development network, a short protocol, SQLite): they complete,
-every answer they sent is stored exactly once, their rows are marked synthetic (and exported so), and an
-interrupted run started again re-enters each bot as the same participant and finishes."""
+"""The bots against a real ``interject serve`` (development network, a short protocol, SQLite): they pass the
+connection check, complete, every answer they sent is stored exactly once, their rows are marked synthetic (and
+exported so), and an interrupted run started again re-enters each bot as the same participant and finishes."""
 
 from __future__ import annotations
 
@@ -65,6 +65,7 @@ BOT_STUDY = textwrap.dedent(
       items: [{id: comments, kind: text, text: "Comments?", required: false}]
     attention_check: {text: "Please select 'Somewhat agree' here.", expected: 5, after_block: 1}
     hypotheses: {count: 30, seed: 1}
+    screening: {}
     """
 )
 
@@ -139,6 +140,9 @@ def test_two_bots_complete_and_everything_they_sent_is_stored_once_and_synthetic
             ).all()
         )
     assert all(p.is_synthetic and p.status.value == "completed" and p.attention_check_passed for p in participants)
+    # The connection check, measured for real over loopback, let them on.
+    assert all(p.screening_failed is None and p.screening_round_trip_ms is not None for p in participants)
+    assert all(p.screening_throughput_mbit_s is not None and p.screening_throughput_mbit_s > 1 for p in participants)
     sent_items = Counter(
         (r.participant_id, page, item, value)
         for r in results
