@@ -5,6 +5,7 @@ and no longer holding their counterbalancing slot."""
 from __future__ import annotations
 
 import io
+import random
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,9 +19,10 @@ from sqlalchemy import select
 from backend.server.app import create_app
 from backend.server.assignment import order_loads
 from backend.server.db.models import Participant, ParticipantStatus, Study
-from backend.server.protocol import parse_protocol
+from backend.server.protocol import ProtocolError, parse_protocol
 from backend.server.services.screening import DOWNLOAD_BYTES
 from tests.server.conftest import SMALL_STUDY, admin_headers, bearer, make_settings
+from tests.server.walk import episode_finisher, walk_participant
 
 SCREENING = """\
 screening:
@@ -95,6 +97,38 @@ def test_the_check_page_follows_consent_with_the_protocols_thresholds(client: Te
     }
 
 
+def test_the_defaults_are_sharpies_and_bad_thresholds_are_located_in_the_file():
+    screening = parse_protocol(SMALL_STUDY + "screening: {}\n", source="small.yaml").protocol.screening
+    assert screening is not None
+    assert (screening.min_throughput_mbit_s, screening.max_round_trip_ms) == (1.0, 200.0)
+    assert (screening.min_viewport_width_px, screening.min_viewport_height_px, screening.allow_touch_only) == (
+        360,
+        480,
+        False,
+    )
+    assert parse_protocol(SMALL_STUDY, source="small.yaml").protocol.screening is None
+    bad = "screening:\n  max_round_trip_ms: 0\n  min_viewport_width_px: 2.5\n  speed: fast\n"
+    with pytest.raises(ProtocolError) as refused:
+        parse_protocol(SMALL_STUDY + bad, source="small.yaml")
+    found = {(problem.location, problem.line) for problem in refused.value.problems}
+    line = SMALL_STUDY.count("\n") + 2
+    assert found == {
+        ("screening.max_round_trip_ms", line),
+        ("screening.min_viewport_width_px", line + 1),
+        ("screening.speed", line + 2),
+    }
+
+
+def test_a_passing_participant_walks_the_whole_plan(client: TestClient, app: FastAPI):
+    protocol = parse_protocol(STUDY, source="small.yaml").protocol
+    entry = {"prolific_pid": "walker", "study_id": "STUDY1"}
+    walk = walk_participant(
+        client, "small", entry, episode_finisher(app.state.interject.db), protocol, random.Random(0)
+    )
+    assert walk.final_state["status"] == "completed"
+    assert _participant(app, "walker").screening_round_trip_ms == 20.0
+
+
 def test_ping_and_download_measure_a_passing_participant_who_moves_on(client: TestClient, app: FastAPI):
     headers = _consented(client, "fast")
     trips = []
@@ -126,7 +160,9 @@ def test_ping_and_download_measure_a_passing_participant_who_moves_on(client: Te
     assert _participant(app, "fast").screening_round_trip_ms == report["round_trip_ms"]
 
 
-def test_a_screened_out_participant_is_stored_with_their_figures_and_frees_their_slot(tmp_path: Path, database_url: str):
+def test_a_screened_out_participant_is_stored_with_their_figures_and_frees_their_slot(
+    tmp_path: Path, database_url: str
+):
     app = _app(tmp_path, database_url)
     client = TestClient(app)
     try:
