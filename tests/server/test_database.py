@@ -211,6 +211,44 @@ def test_0009_marks_every_earlier_participant_as_no_pilot_and_comes_off_again(da
         database.dispose()
 
 
+def test_0010_adds_empty_screening_figures_and_comes_off_with_screened_out_as_declined(database_url: str):
+    database = Database(database_url)
+    try:
+        with database.engine.begin() as connection:
+            command.upgrade(alembic_config(connection), "0009")
+        with database.engine.begin() as connection:
+            _insert_a_study(connection)
+            connection.execute(
+                text(
+                    "INSERT INTO participants (public_id, study_id, entry_kind, external_id, token_sha256, status,"
+                    " order_index, page_index, entry_count, entered_at, last_seen_at)"
+                    " SELECT 'p1', id, 'anonymous', 'x', :sha, 'completed', 2, 9, 1, :now, :now FROM studies"
+                ),
+                {"sha": "1" * 64, "now": utcnow()},
+            )
+        upgrade_database(database.engine)
+        with database.engine.begin() as connection:
+            row = connection.execute(
+                text("SELECT status, screening_round_trip_ms, screening_failed, screened_at FROM participants")
+            ).one()
+            assert tuple(row) == ("completed", None, None, None)
+            connection.execute(
+                text(
+                    "UPDATE participants SET status = 'screened_out', screening_round_trip_ms = 450,"
+                    " screening_failed = 'round_trip'"
+                )
+            )
+        with database.engine.begin() as connection:
+            command.downgrade(alembic_config(connection), "0009")
+        columns = {column["name"] for column in inspect(database.engine).get_columns("participants")}
+        assert not {name for name in columns if name.startswith("screen")}
+        with database.engine.connect() as connection:
+            assert connection.execute(text("SELECT public_id, status FROM participants")).all() == [("p1", "declined")]
+        upgrade_database(database.engine)
+    finally:
+        database.dispose()
+
+
 def test_sqlite_is_wal_with_foreign_keys(tmp_path: Path):
     database = Database(f"sqlite:///{tmp_path / 'nested' / 'x.sqlite3'}")
     try:

@@ -197,6 +197,19 @@ def test_a_screened_out_participant_is_stored_with_their_figures_and_frees_their
         assert client.post(REPORT, json=BAD_NETWORK, headers=first).json()["status"] == "screened_out"
         assert client.get("/api/v1/participant/state", headers=first).json()["status"] == "screened_out"
         assert _participant(app, "slow").screening_failed == "round_trip,throughput"
+        # Coming back with the link (e.g. a reload that lost the tab's state): the screened-out page again, and
+        # no slot taken.
+        token = first["Authorization"].removeprefix("Bearer ")
+        entry = {"prolific_pid": "slow", "study_id": "STUDY1", "resume_token": token}
+        back = client.post("/api/v1/studies/small/entries", json=entry)
+        assert back.status_code == 200 and back.json()["resumed"] is True
+        assert back.json()["state"]["status"] == "screened_out"
+        assert back.json()["state"]["screened_out"]["return_url"] == (
+            "https://app.prolific.com/submissions/complete?cc=SCREENED"
+        )
+        assert _participant(app, "slow").status == ParticipantStatus.SCREENED_OUT
+        with app.state.interject.db.session() as session:
+            assert [load.taken for load in order_loads(session, study_id, 6)] == [1, 0, 0, 0, 0, 0]  # "next" only
 
         # The researcher sees the figures: the dashboard's list, the counts and the export.
         rows = client.get("/api/v1/admin/studies/small/participants", headers=admin_headers()).json()

@@ -121,7 +121,8 @@ def _resume(
             code="session_active",
         )
     participant.token_sha256 = digest(token)  # the new token replaces the old one: one browser at a time
-    participant.status = ParticipantStatus.ACTIVE
+    if participant.status != ParticipantStatus.SCREENED_OUT:  # screened out stays so: they see that page again
+        participant.status = ParticipantStatus.ACTIVE
     participant.entry_count += 1
     participant.last_seen_at = now
     if request.session_id is not None:
