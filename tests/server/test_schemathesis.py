@@ -23,7 +23,7 @@ pytestmark = pytest.mark.slow
 
 # schemathesis' pytest loader needs the schema at import time, so the app is built here (in a temp dir).
 _WORKDIR = Path(tempfile.mkdtemp(prefix="interject-schemathesis-"))
-APP = create_app(make_settings(_WORKDIR), parse_protocol(SMALL_STUDY))
+APP = create_app(make_settings(_WORKDIR), parse_protocol(SMALL_STUDY + "screening: {}\n"))  # every route reachable
 PARTICIPANT_TOKEN = (
     TestClient(APP)
     .post("/api/v1/studies/small/entries", json={"prolific_pid": "fuzz", "study_id": "STUDY1"})
