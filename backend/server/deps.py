@@ -99,6 +99,28 @@ def get_participant(
 ParticipantDep = Annotated[ParticipantContext, Depends(get_participant)]
 
 
+def get_participant_id(
+    state: StateDep,
+    session: SessionDep,
+    client: ClientDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(participant_bearer)],
+) -> int:
+    """The token's participant row id only, for the connection check's ping and download: one indexed read,
+    nothing else, so the round trip it measures is the network's rather than the server's work."""
+    token = _bearer(credentials, "participant")
+    state.limits.check_authentication(client)
+    participant_id = session.scalars(select(Participant.id).where(Participant.token_sha256 == digest(token))).first()
+    if participant_id is None:
+        state.limits.record_failed_authentication(client)
+        raise AuthenticationError(
+            "unknown or replaced participant token (entering again issues a new one)", code="unknown_token"
+        )
+    return participant_id
+
+
+ParticipantIdDep = Annotated[int, Depends(get_participant_id)]
+
+
 def require_admin(
     state: StateDep,
     client: ClientDep,

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Response
 
-from backend.server.deps import ClientDep, NowDep, ParticipantDep, SessionDep, StateDep
+from backend.server.deps import ClientDep, NowDep, ParticipantDep, ParticipantIdDep, SessionDep, StateDep
 from backend.server.errors import ERROR_RESPONSES
 from backend.server.schemas import (
     ClientEventsCreate,
@@ -86,9 +86,9 @@ def give_consent(body: ConsentCreate, ctx: ParticipantDep, session: SessionDep, 
 
 
 @router.get("/participant/screening/ping", response_model=ScreeningPingPublic)
-def ping_screening(ctx: ParticipantDep, state: StateDep) -> ScreeningPingPublic:
+def ping_screening(participant_id: ParticipantIdDep, state: StateDep) -> ScreeningPingPublic:
     """The connection check's round trip: as small an answer as the API gives (counted against its budget)."""
-    state.limits.spend_screening(ctx.participant.id)
+    state.limits.spend_screening(participant_id)
     return ScreeningPingPublic()
 
 
@@ -97,9 +97,9 @@ def ping_screening(ctx: ParticipantDep, state: StateDep) -> ScreeningPingPublic:
     response_class=Response,
     responses={200: {"content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}}}},
 )
-def download_screening(ctx: ParticipantDep, state: StateDep) -> Response:
+def download_screening(participant_id: ParticipantIdDep, state: StateDep) -> Response:
     """The connection check's throughput: a fixed block of incompressible bytes (counted against its budget)."""
-    state.limits.spend_screening(ctx.participant.id)
+    state.limits.spend_screening(participant_id)
     return Response(screening.DOWNLOAD_PAYLOAD, media_type="application/octet-stream")
 
 
