@@ -21,6 +21,7 @@ from backend.server.services.studies import ProtocolCache, register_study
 from backend.server.settings import Settings, loose_mode
 from backend.server.state import ServerState
 from backend.server.ws import route as stream
+from backend.server.ws import watch
 
 DOCS_PATH = "/docs"
 
@@ -102,4 +103,5 @@ def create_app(settings: Settings | None = None, loaded: LoadedProtocol | None =
     app.include_router(participant.router)
     app.include_router(admin.router)
     app.include_router(stream.router)
+    app.include_router(watch.router)
     return app

@@ -346,3 +346,62 @@ class TableDocPublic(BaseModel):
 class DataDictionaryPublic(BaseModel):
     tables: list[TableDocPublic]
     formats: dict[str, str] = Field(description="How each export format encodes values (csv, parquet, text).")
+
+
+class EpisodeAdminPublic(BaseModel):
+    """One drive as the dashboard lists it (researchers only: it names the condition)."""
+
+    episode_id: str = Field(description="The episode's public id (replay and watch name it).")
+    participant_id: str
+    is_pilot: bool
+    is_synthetic: bool
+    page_id: str
+    condition_id: str
+    method: str
+    status: Literal["pending", "running", "completed", "abandoned"]
+    started_at: datetime | None
+    completed_at: datetime | None
+    questions: int = Field(description="Queries asked so far.")
+    answered: int = Field(description="Queries answered so far.")
+    running_on: Literal["this_instance", "other_instance"] | None = Field(
+        description="Where its lease is held now: this server instance (it can be watched live through it), "
+        "another instance of a multi-instance deployment, or nowhere (not running now)."
+    )
+
+
+class ReplayOptionPublic(BaseModel):
+    action: str = Field(description="Action name (lane_left, idle, lane_right, faster, slower).")
+    label: str = Field(description="The option's text as the participant read it.")
+
+
+class ReplayQueryPublic(BaseModel):
+    """One query of a drive: both options as shown, what became of it, how long the participant took."""
+
+    query_id: str
+    step: int = Field(description="Decision step it was asked at (before that step's frames).")
+    sub: int
+    t_s: float = Field(description="Simulated time of the question [s].")
+    left: ReplayOptionPublic
+    right: ReplayOptionPublic
+    status: Literal["open", "answered", "timed_out"]
+    chosen_side: Literal["left", "right"] | None
+    chosen_action: str | None
+    response_time_ms: float | None = Field(description="From the previews being shown to the answer [ms].")
+
+
+class ReplayStepPublic(BaseModel):
+    step: int
+    action: str
+    label: str
+
+
+class EpisodeTimelinePublic(BaseModel):
+    """What the replay player shows under the picture (read from the database alone, no simulation)."""
+
+    episode_id: str
+    study_slug: str
+    status: Literal["pending", "running", "completed", "abandoned"]
+    frames_stored: int = Field(description="Live frames (ego rows) stored so far: 15 per executed step.")
+    frame_rate_hz: float
+    steps: list[ReplayStepPublic] = Field(description="Every executed decision step with its action, in order.")
+    queries: list[ReplayQueryPublic]

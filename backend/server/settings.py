@@ -101,6 +101,13 @@ class Settings(BaseSettings):
     episode_lease_s: float = Field(
         15.0, ge=1, le=600, description="Lease of a running episode [s]; renewed at a third of it while connected."
     )
+    replay_concurrency: int = Field(
+        2,
+        ge=1,
+        le=16,
+        description="Stored drives the dashboard may re-simulate at once (each in its own process); one more "
+        "replay request is refused with 429 until one finishes.",
+    )
     fast_road: bool = Field(True, description="Simulate with the exact fast road (False: stock highway-env).")
     synthetic_stream_speed: float = Field(
         1.0,

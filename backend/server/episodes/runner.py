@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections.abc import Callable
 
 from fastapi import WebSocket
 from pydantic import BaseModel, ValidationError
@@ -73,14 +74,22 @@ class Connection:
         self.websocket = websocket
         self.max_message_bytes = max_message_bytes
         self._send_lock = asyncio.Lock()
+        self.tap: Callable[[str | bytes, bool], None] | None = None
+        """Sees every message once it is sent (the watchers' fan-out); must never block."""
 
     async def send(self, message: BaseModel) -> None:
+        text = message.model_dump_json()
         async with self._send_lock:
-            await self.websocket.send_text(message.model_dump_json())
+            await self.websocket.send_text(text)
+            if self.tap is not None:
+                self.tap(text, isinstance(message, HelloMessage))
 
     async def send_frame(self, header: FrameHeader, image: bytes) -> None:
+        packed = header.pack(image)
         async with self._send_lock:
-            await self.websocket.send_bytes(header.pack(image))
+            await self.websocket.send_bytes(packed)
+            if self.tap is not None:
+                self.tap(packed, False)
 
     async def receive(self) -> ClientMessage:
         """The next client message; bad input raises the server error its close code comes from."""
@@ -128,6 +137,8 @@ class EpisodeRunner:
         self._query_lock = asyncio.Lock()
         self._tasks: list[asyncio.Task] = []
         self._ending = False
+        hubs, row_id = service.watchers, access.episode_id
+        conn.tap = lambda message, is_hello: hubs.publish(row_id, message, is_hello)
 
     # -- life cycle -----------------------------------------------------------------------------------------
 
@@ -173,6 +184,7 @@ class EpisodeRunner:
                     await handle.close()
                 await asyncio.to_thread(store.release, self.db, episode_id, self.service.owner)
         finally:
+            self.service.watchers.runner_left(episode_id, ended=self._ending)
             self.service.release(episode_id, self)
             self.done.set()
 

@@ -8,6 +8,8 @@ import socket
 import uuid
 from typing import Protocol
 
+from backend.server.episodes.replays import ReplayPool
+from backend.server.episodes.watch import WatchHubs
 from backend.server.episodes.workers import WorkerPool
 from backend.server.settings import Settings
 from backend.server.ws.messages import CloseCode, CloseReason, close_reason
@@ -39,6 +41,10 @@ class EpisodeService:
         self.task_prior: str | None = None
         self._running: dict[int, RunningEpisode] = {}
         self._lock = asyncio.Lock()
+        self.watchers = WatchHubs()
+        """Researchers watching this process's running drives (read-only fan-out)."""
+        self.replays = ReplayPool(settings.model_dir, settings.replay_concurrency, settings.fast_road)
+        """Re-simulations of stored drives for the dashboard, in their own processes."""
 
     def start(self) -> None:
         """Read the model's manifest (a missing or corrupt artifact stops the server) and start the workers."""
@@ -59,6 +65,7 @@ class EpisodeService:
         return self.pool, self.model_sha256, self.task_prior
 
     def stop(self) -> None:
+        self.replays.stop()
         if self.pool is not None:
             self.pool.stop()
             self.pool = None

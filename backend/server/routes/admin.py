@@ -8,6 +8,9 @@ from fastapi import APIRouter, Path, Query
 from fastapi.responses import Response
 
 from backend.server.deps import AdminDep, NowDep, SessionDep, StateDep
+from backend.server.episodes.replay import load_episode
+from backend.server.episodes.replays import MEDIA_TYPE as FRAMES_MEDIA_TYPE
+from backend.server.episodes.replays import frame_messages, pack_frames
 from backend.server.errors import ERROR_RESPONSES
 from backend.server.export import (
     MEDIA_TYPES,
@@ -19,6 +22,8 @@ from backend.server.export import (
 )
 from backend.server.schemas import (
     DataDictionaryPublic,
+    EpisodeAdminPublic,
+    EpisodeTimelinePublic,
     LinkCreate,
     LinksPublic,
     ParticipantAdminPublic,
@@ -27,12 +32,15 @@ from backend.server.schemas import (
     StudySummaryPublic,
     StudyUpdate,
 )
-from backend.server.services import admin
+from backend.server.services import admin, drives
 from backend.server.services.studies import get_study
 
 router = APIRouter(prefix="/api/v1/admin", tags=["admin"], dependencies=[AdminDep], responses=ERROR_RESPONSES)
 
 SlugPath = Annotated[str, Path(pattern=r"^[a-z0-9][a-z0-9-]{0,62}$", description="The study's URL name.")]
+EpisodePath = Annotated[
+    str, Path(pattern=r"^[0-9a-f]{1,32}$", description="The episode's public id (or its row id in the exports).")
+]
 FILE_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {"content": {media: {"schema": {"type": "string", "format": "binary"}} for media in MEDIA_TYPES.values()}}
 }
@@ -123,3 +131,31 @@ def export_study_bundle(slug: SlugPath, session: SessionDep, now: NowDep) -> Res
         media_type="application/zip",
         headers={"Content-Disposition": f'attachment; filename="{filename}"'},
     )
+
+
+@router.get("/studies/{slug}/episodes", response_model=list[EpisodeAdminPublic])
+def list_episodes(slug: SlugPath, session: SessionDep, state: StateDep) -> list[EpisodeAdminPublic]:
+    """Every started drive with its condition, questions, answers and where it runs now (for replay and watch)."""
+    study = get_study(session, slug)
+    return drives.list_episodes(session, study, state.episodes.owner)
+
+
+@router.get("/studies/{slug}/episodes/{episode_id}/timeline", response_model=EpisodeTimelinePublic)
+def get_episode_timeline(slug: SlugPath, episode_id: EpisodePath, state: StateDep) -> EpisodeTimelinePublic:
+    """A stored drive's executed steps and queries (both options, the answer, the response time), from the
+    database alone: what the replay player lays out under the picture."""
+    return drives.timeline(load_episode(state.db, slug, episode_id, state.settings.fast_road))
+
+
+@router.get(
+    "/studies/{slug}/episodes/{episode_id}/replay",
+    response_class=Response,
+    responses={200: {"content": {FRAMES_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}}}}},
+)
+async def replay_episode_frames(slug: SlugPath, episode_id: EpisodePath, state: StateDep) -> Response:
+    """Re-simulate a stored drive exactly (from its seed and stored decisions, checked against its stored
+    ego rows) and return its pictures: each one a u32 big-endian length, then the very binary message the
+    participant's stream sent (the still, then every live frame). 429 while too many replays run."""
+    replay = await state.episodes.replays.replay(state.db, slug, episode_id)
+    body = pack_frames(frame_messages(replay))
+    return Response(body, media_type=FRAMES_MEDIA_TYPE, headers={"Cache-Control": "no-store"})
