@@ -1,7 +1,8 @@
 // The researcher dashboard at /admin: the admin token (kept in sessionStorage), the studies, and for the
 // chosen study its balance of condition orders, live sessions, participants and drop-outs, questions asked
 // per condition, Likert means, one-time links (pilot links too: their participants are listed and counted
-// apart), and downloads of every export and the data dictionary.
+// apart), its drives (each stored one can be replayed, a running one watched live: player.ts, watch.ts), and
+// downloads of every export and the data dictionary.
 import { type Api, ApiError, type Schemas, call, createApi } from "../api/client";
 import { loadAdminToken, saveAdminToken } from "../storage";
 import { type Child, h } from "../ui/dom";
@@ -15,6 +16,8 @@ import {
   numberText,
   timeText,
 } from "./format";
+import { ReplayPlayer } from "./player";
+import { LiveWatch } from "./watch";
 
 const REFRESH_MS = 10_000;
 
@@ -23,12 +26,14 @@ type Detail = Schemas["StudyDetailPublic"];
 type Participant = Schemas["ParticipantAdminPublic"];
 type Summary = Schemas["StudySummaryPublic"];
 type Dictionary = Schemas["DataDictionaryPublic"];
+type Drive = Schemas["EpisodeAdminPublic"];
 
 interface Loaded {
   studies: Study[];
   detail: Detail | null;
   participants: Participant[];
   summary: Summary | null;
+  drives: Drive[];
 }
 
 function table(caption: string, headers: string[], rows: Child[][], empty = "None yet."): HTMLElement {
@@ -68,6 +73,8 @@ export class Dashboard {
   private status: HTMLElement = h("p");
   private alert: HTMLElement = h("div");
   private newLinks: Schemas["LinkPublic"][] = [];
+  /** The open replay or live view; kept across redraws (the same element goes back in). */
+  private viewer: ReplayPlayer | LiveWatch | null = null;
   private readonly api: Api;
 
   constructor(
@@ -122,6 +129,7 @@ export class Dashboard {
   }
 
   private signOut(): void {
+    this.closeViewer();
     this.token = null;
     saveAdminToken(null);
     this.showLogin(null);
@@ -138,14 +146,15 @@ export class Dashboard {
       this.selected = studies[0]?.slug ?? null;
     }
     if (this.dictionary === null) this.dictionary = await call(this.api.GET("/api/v1/admin/data-dictionary"));
-    if (this.selected === null) return { studies, detail: null, participants: [], summary: null };
+    if (this.selected === null) return { studies, detail: null, participants: [], summary: null, drives: [] };
     const path = { params: { path: { slug: this.selected } } };
-    const [detail, participants, summary] = await Promise.all([
+    const [detail, participants, summary, drives] = await Promise.all([
       call(this.api.GET("/api/v1/admin/studies/{slug}", path)),
       call(this.api.GET("/api/v1/admin/studies/{slug}/participants", path)),
       call(this.api.GET("/api/v1/admin/studies/{slug}/summary", path)),
+      call(this.api.GET("/api/v1/admin/studies/{slug}/episodes", path)),
     ]);
-    return { studies, detail, participants, summary };
+    return { studies, detail, participants, summary, drives };
   }
 
   /** Load everything and redraw; the first load after signing in also checks the token. */
@@ -203,6 +212,7 @@ export class Dashboard {
         { class: "page admin" },
         h("div", { class: "admin-bar" }, heading, h("div", { class: "inline" }, this.status, refresh, signOut)),
         this.alert,
+        this.viewer?.element ?? null,
         this.studies(loaded.studies),
         ...(loaded.detail ? this.study(loaded) : [h("p", {}, "No study is registered on this server yet.")]),
       ),
@@ -227,7 +237,7 @@ export class Dashboard {
     return section("Studies", "studies-heading", table("Studies on this server", ["Study", "Slug", "Entry", "Participants", ""], rows));
   }
 
-  private study({ detail, participants, summary }: Loaded): HTMLElement[] {
+  private study({ detail, participants, summary, drives }: Loaded): HTMLElement[] {
     if (!detail || !summary) return [];
     const now = Date.now();
     const live = participants.filter((participant) => isLive(participant, now));
@@ -309,10 +319,48 @@ export class Dashboard {
         h("p", {}, "Entered through pilot links: never counted in the condition orders, left out of interject report unless it runs with --include-pilots."),
         this.participantTable("Pilot participants", participants.filter((p) => p.is_pilot), "no pilot has entered."),
       ),
+      this.drivesSection(detail.slug, drives),
       this.downloads(detail.slug),
       this.links(detail.slug),
       this.dictionarySection(),
     ];
+  }
+
+  private closeViewer(): void {
+    this.viewer?.stop();
+    this.viewer?.element.remove();
+    this.viewer = null;
+  }
+
+  private openViewer(viewer: ReplayPlayer | LiveWatch): void {
+    this.closeViewer();
+    this.viewer = viewer;
+    this.root.querySelector(".admin-bar")?.after(viewer.element);
+    viewer.element.scrollIntoView?.({ block: "start" });
+    if (viewer instanceof ReplayPlayer) void viewer.load();
+    else viewer.open();
+  }
+
+  private drivesSection(slug: string, drives: Drive[]): HTMLElement {
+    const rows = drives.map((drive) => {
+      const replay = h("button", { type: "button", class: "secondary", "aria-label": `Replay drive ${drive.episode_id}` }, "Replay");
+      replay.addEventListener("click", () => this.openViewer(new ReplayPlayer(this.api, slug, drive.episode_id, () => this.closeViewer())));
+      const actions = h("div", { class: "inline" }, replay);
+      if (drive.status === "running" || drive.running_on !== null) {
+        const watch = h("button", { type: "button", class: "secondary", "aria-label": `Watch drive ${drive.episode_id} live` }, "Watch live");
+        watch.addEventListener("click", () => this.openViewer(new LiveWatch(this.token ?? "", drive.episode_id, () => this.closeViewer())));
+        actions.append(watch);
+      }
+      const where = drive.running_on === "this_instance" ? "running here" : drive.running_on === "other_instance" ? "running on another server instance" : drive.status;
+      const who = drive.is_pilot ? `${drive.participant_id} (pilot)` : drive.is_synthetic ? `${drive.participant_id} (bot)` : drive.participant_id;
+      return [h("code", {}, drive.episode_id), h("code", {}, who), describePage(drive.page_id), drive.condition_id, where, `${drive.answered} of ${drive.questions}`, timeText(drive.started_at), actions];
+    });
+    return section(
+      "Drives",
+      "drives-heading",
+      h("p", {}, "Replay re-simulates a stored drive exactly (the frames the participant saw) with its questions on a timeline; a running drive can be watched live, read-only."),
+      table("Every started drive", ["Drive", "Participant", "Page", "Condition", "Where", "Answered", "Started", ""], rows, "no drive has started yet."),
+    );
   }
 
   private participantTable(caption: string, participants: Participant[], empty?: string): HTMLElement {

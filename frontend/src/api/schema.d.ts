@@ -347,6 +347,69 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/admin/studies/{slug}/episodes": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * List Episodes
+         * @description Every started drive with its condition, questions, answers and where it runs now (for replay and watch).
+         */
+        get: operations["list_episodes"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/admin/studies/{slug}/episodes/{episode_id}/timeline": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Get Episode Timeline
+         * @description A stored drive's executed steps and queries (both options, the answer, the response time), from the
+         *     database alone: what the replay player lays out under the picture.
+         */
+        get: operations["get_episode_timeline"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/admin/studies/{slug}/episodes/{episode_id}/replay": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Replay Episode Frames
+         * @description Re-simulate a stored drive exactly (from its seed and stored decisions, checked against its stored
+         *     ego rows) and return its pictures: each one a u32 big-endian length, then the very binary message the
+         *     participant's stream sent (the still, then every live frame). 429 while too many replays run.
+         */
+        get: operations["replay_episode_frames"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
 }
 export type webhooks = Record<string, never>;
 export interface components {
@@ -573,6 +636,53 @@ export interface components {
             resumed: boolean;
             state: components["schemas"]["ParticipantStatePublic"];
         };
+        /**
+         * EpisodeAdminPublic
+         * @description One drive as the dashboard lists it (researchers only: it names the condition).
+         */
+        EpisodeAdminPublic: {
+            /**
+             * Episode Id
+             * @description The episode's public id (replay and watch name it).
+             */
+            episode_id: string;
+            /** Participant Id */
+            participant_id: string;
+            /** Is Pilot */
+            is_pilot: boolean;
+            /** Is Synthetic */
+            is_synthetic: boolean;
+            /** Page Id */
+            page_id: string;
+            /** Condition Id */
+            condition_id: string;
+            /** Method */
+            method: string;
+            /**
+             * Status
+             * @enum {string}
+             */
+            status: "pending" | "running" | "completed" | "abandoned";
+            /** Started At */
+            started_at: string | null;
+            /** Completed At */
+            completed_at: string | null;
+            /**
+             * Questions
+             * @description Queries asked so far.
+             */
+            questions: number;
+            /**
+             * Answered
+             * @description Queries answered so far.
+             */
+            answered: number;
+            /**
+             * Running On
+             * @description Where its lease is held now: this server instance (it can be watched live through it), another instance of a multi-instance deployment, or nowhere (not running now).
+             */
+            running_on: ("this_instance" | "other_instance") | null;
+        };
         /** EpisodePagePublic */
         EpisodePagePublic: {
             /**
@@ -635,6 +745,35 @@ export interface components {
              * @enum {string}
              */
             status: "pending" | "running" | "completed" | "abandoned";
+        };
+        /**
+         * EpisodeTimelinePublic
+         * @description What the replay player shows under the picture (read from the database alone, no simulation).
+         */
+        EpisodeTimelinePublic: {
+            /** Episode Id */
+            episode_id: string;
+            /** Study Slug */
+            study_slug: string;
+            /**
+             * Status
+             * @enum {string}
+             */
+            status: "pending" | "running" | "completed" | "abandoned";
+            /**
+             * Frames Stored
+             * @description Live frames (ego rows) stored so far: 15 per executed step.
+             */
+            frames_stored: number;
+            /** Frame Rate Hz */
+            frame_rate_hz: number;
+            /**
+             * Steps
+             * @description Every executed decision step with its action, in order.
+             */
+            steps: components["schemas"]["ReplayStepPublic"][];
+            /** Queries */
+            queries: components["schemas"]["ReplayQueryPublic"][];
         };
         /**
          * ErrorPublic
@@ -914,6 +1053,64 @@ export interface components {
              * @description Present when consent was declined.
              */
             declined_message: string | null;
+        };
+        /** ReplayOptionPublic */
+        ReplayOptionPublic: {
+            /**
+             * Action
+             * @description Action name (lane_left, idle, lane_right, faster, slower).
+             */
+            action: string;
+            /**
+             * Label
+             * @description The option's text as the participant read it.
+             */
+            label: string;
+        };
+        /**
+         * ReplayQueryPublic
+         * @description One query of a drive: both options as shown, what became of it, how long the participant took.
+         */
+        ReplayQueryPublic: {
+            /** Query Id */
+            query_id: string;
+            /**
+             * Step
+             * @description Decision step it was asked at (before that step's frames).
+             */
+            step: number;
+            /** Sub */
+            sub: number;
+            /**
+             * T S
+             * @description Simulated time of the question [s].
+             */
+            t_s: number;
+            left: components["schemas"]["ReplayOptionPublic"];
+            right: components["schemas"]["ReplayOptionPublic"];
+            /**
+             * Status
+             * @enum {string}
+             */
+            status: "open" | "answered" | "timed_out";
+            /** Chosen Side */
+            chosen_side: ("left" | "right") | null;
+            /** Chosen Action */
+            chosen_action: string | null;
+            /**
+             * Response Time Ms
+             * @description From the previews being shown to the answer [ms].
+             */
+            response_time_ms: number | null;
+        };
+        /** ReplayStepPublic */
+        ReplayStepPublic: {
+            /** Step */
+            step: number;
+            /** Action */
+            action: string;
+            /** Label */
+            label: string;
         };
         /** StudyAdminPublic */
         StudyAdminPublic: {
@@ -2695,6 +2892,295 @@ export interface operations {
                 };
                 content: {
                     "application/zip": string;
+                };
+            };
+            /** @description Malformed request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Missing or unknown token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Not found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description The request did not arrive in time */
+            408: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Conflict with the stored state */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Request body too large */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Invalid input */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Too many requests (see Retry-After) */
+            429: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+        };
+    };
+    list_episodes: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                /** @description The study's URL name. */
+                slug: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["EpisodeAdminPublic"][];
+                };
+            };
+            /** @description Malformed request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Missing or unknown token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Not found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description The request did not arrive in time */
+            408: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Conflict with the stored state */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Request body too large */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Invalid input */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Too many requests (see Retry-After) */
+            429: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+        };
+    };
+    get_episode_timeline: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                /** @description The study's URL name. */
+                slug: string;
+                /** @description The episode's public id (or its row id in the exports). */
+                episode_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["EpisodeTimelinePublic"];
+                };
+            };
+            /** @description Malformed request */
+            400: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Missing or unknown token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Not found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description The request did not arrive in time */
+            408: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Conflict with the stored state */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Request body too large */
+            413: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Invalid input */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+            /** @description Too many requests (see Retry-After) */
+            429: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorPublic"];
+                };
+            };
+        };
+    };
+    replay_episode_frames: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                /** @description The study's URL name. */
+                slug: string;
+                /** @description The episode's public id (or its row id in the exports). */
+                episode_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/vnd.interject.frames": string;
                 };
             };
             /** @description Malformed request */
