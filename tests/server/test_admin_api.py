@@ -44,12 +44,12 @@ def walked(client: TestClient, small_app: FastAPI, small_protocol: LoadedProtoco
 def test_every_admin_route_needs_the_admin_token(client: TestClient, small_app: FastAPI):
     participant = client.post("/api/v1/studies/small/entries", json={"prolific_pid": "p", "study_id": "STUDY1"})
     admin_routes = [
-        (method, path.replace("{slug}", "small").replace("{table}", "participants"))
+        (method, path.replace("{slug}", "small").replace("{table}", "participants").replace("{episode_id}", "0" * 24))
         for path, operations in small_app.openapi()["paths"].items()
         if path.startswith(ADMIN)
         for method in operations
     ]
-    assert len(admin_routes) == 9
+    assert len(admin_routes) == 12
     for headers in ({}, bearer("wrong-" + "x" * 40), bearer(participant.json()["token"])):
         for method, path in admin_routes:
             response = client.request(method, path, headers=headers, json={"count": 1, "is_open": False})

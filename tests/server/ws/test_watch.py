@@ -12,6 +12,7 @@ from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 from sqlalchemy import update
 from websockets.exceptions import ConnectionClosed
@@ -148,10 +149,16 @@ def test_participant_tokens_cannot_watch_and_drives_not_running_here_say_where_t
         session.execute(
             update(Episode)
             .where(Episode.public_id == episode_id)
-            .values(lease_owner="elsewhere:1:abcd", lease_expires_at=utcnow() + timedelta(minutes=5))
+            .values(
+                lease_owner="elsewhere:1:abcd", lease_expires_at=utcnow() + timedelta(minutes=5), started_at=utcnow()
+            )
         )
     with _watch(server, episode_id, ADMIN_TOKEN) as ws:
         code, reason = _closed(ws)
     assert code == 4409 and reason.startswith("other_instance")
+    listed = httpx.get(
+        f"{server.url}/api/v1/admin/studies/watch/episodes", headers={"Authorization": f"Bearer {ADMIN_TOKEN}"}
+    ).json()
+    assert [row["running_on"] for row in listed if row["episode_id"] == episode_id] == ["other_instance"]
     with _watch(server, "0" * 24, ADMIN_TOKEN) as ws:
         assert _closed(ws)[0] == 4404
