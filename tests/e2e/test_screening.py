@@ -135,6 +135,7 @@ def _tap_drive(page: Page, next_heading: str, screenshot: Path | None = None) ->
         side = ".option-left" if taps % 2 == 0 else ".option-right"
         option = page.locator(f".query:not([hidden]) {side}:not([disabled])")
         if option.count() > 0:
+            expect(page.locator(".query:not([hidden])")).to_contain_text("Tap the option you prefer.")
             if screenshot is not None:
                 page.screenshot(path=screenshot)
                 screenshot = None

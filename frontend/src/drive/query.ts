@@ -1,6 +1,7 @@
 // The question panel: both options with their labels, outcomes and preview clips side by side, shown once
 // every preview frame is in, answered by click or the left/right arrow keys. The time to answer counts from
 // when the options were shown, also across a reconnection that asks the same question again.
+import { isTouchOnly } from "../ui/device";
 import { h } from "../ui/dom";
 import { outcomeText } from "./labels";
 import { type Picture, draw } from "./picture";
@@ -171,7 +172,9 @@ export class QueryPanel {
     current.shownAt = this.shownAt.get(id) ?? this.options.now();
     this.shownAt.set(id, current.shownAt);
     for (const side of SIDES) this.sides[side].button.disabled = false;
-    this.note.textContent = "Click the option you prefer, or press the left or right arrow key.";
+    this.note.textContent = isTouchOnly()
+      ? "Tap the option you prefer."
+      : "Click the option you prefer, or press the left or right arrow key.";
     this.options.setState("The car is asking you a question. The drive continues after your answer.");
     this.playPreviews(current);
     if (current.answer !== null) this.options.send(current.answer);

@@ -3,6 +3,7 @@
 // The server compares the report with the protocol's thresholds; nothing is decided here.
 import { type Api, call } from "../api/client";
 import type { Schemas } from "../api/client";
+import { isTouchOnly } from "../ui/device";
 
 export type ScreeningReport = Omit<Schemas["ScreeningReportCreate"], "page_time_ms">;
 
@@ -38,12 +39,7 @@ export function throughputMbitS(bytes: number, elapsedMs: number, roundTripMs: n
 
 /** This browser's viewport and pointer: touch-only means a touch screen and no fine pointer (mouse, trackpad). */
 export function deviceFacts(): DeviceFacts {
-  const fine = typeof window.matchMedia === "function" && window.matchMedia("(any-pointer: fine)").matches;
-  return {
-    width: Math.round(window.innerWidth),
-    height: Math.round(window.innerHeight),
-    touchOnly: (navigator.maxTouchPoints ?? 0) > 0 && !fine,
-  };
+  return { width: Math.round(window.innerWidth), height: Math.round(window.innerHeight), touchOnly: isTouchOnly() };
 }
 
 /** Measure against the server: ``PINGS`` pings (their median), then the download; throws an ApiError on failure. */
