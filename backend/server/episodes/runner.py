@@ -34,6 +34,7 @@ from backend.server.errors import (
     RateLimitedError,
     ServerError,
 )
+from backend.server.settings import Settings
 from backend.server.state import ServerState
 from backend.server.ws.messages import (
     ACTION_LABELS,
@@ -117,6 +118,12 @@ class Connection:
                 await self.websocket.close(code, reason.encode()[:120].decode(errors="ignore"))
 
 
+def stream_frame_rate_hz(settings: Settings, access: EpisodeAccess) -> float:
+    """Frames per second of wall time for ``access``'s drive: the simulation's 15 Hz for people, sped up by
+    ``synthetic_stream_speed`` only for simulated participants."""
+    return FRAME_RATE_HZ * (settings.synthetic_stream_speed if access.is_synthetic else 1.0)
+
+
 class EpisodeRunner:
     """Runs (or resumes) one episode for one authenticated connection."""
 
@@ -126,8 +133,7 @@ class EpisodeRunner:
         self.service = service
         self.access = access
         self.settings = state.settings
-        speed = self.settings.synthetic_stream_speed if access.is_synthetic else 1.0
-        self.frame_rate_hz = FRAME_RATE_HZ * speed
+        self.frame_rate_hz = stream_frame_rate_hz(self.settings, access)
         """Frames per second of wall time: the simulation's 15 Hz, sped up only for simulated participants."""
         self.db = state.db
         self.started = asyncio.Event()

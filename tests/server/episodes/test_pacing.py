@@ -4,29 +4,27 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import pytest
 
-from backend.server.episodes.runner import FRAME_RATE_HZ, EpisodeRunner
+from backend.server.episodes.runner import FRAME_RATE_HZ, stream_frame_rate_hz
 from backend.server.episodes.store import EpisodeAccess
 from backend.server.settings import Settings
 
 
-def _runner(tmp_path: Path, speed: float, synthetic: bool) -> EpisodeRunner:
+def _frame_rate(tmp_path: Path, speed: float, synthetic: bool) -> float:
     settings = Settings(var_dir=tmp_path, synthetic_stream_speed=speed)
     access = EpisodeAccess(1, "e1", 1, "p1", None, False, 4.0, 0.0, None, is_synthetic=synthetic)  # type: ignore[arg-type]
-    state = SimpleNamespace(settings=settings, db=None)
-    return EpisodeRunner(None, state, None, access)  # type: ignore[arg-type]
+    return stream_frame_rate_hz(settings, access)
 
 
 def test_people_stream_in_real_time_whatever_the_synthetic_speed(tmp_path: Path):
-    assert _runner(tmp_path, 20.0, synthetic=False).frame_rate_hz == FRAME_RATE_HZ
+    assert _frame_rate(tmp_path, 20.0, synthetic=False) == FRAME_RATE_HZ
 
 
 def test_simulated_participants_stream_at_the_configured_multiple(tmp_path: Path):
-    assert _runner(tmp_path, 20.0, synthetic=True).frame_rate_hz == 20.0 * FRAME_RATE_HZ
-    assert _runner(tmp_path, 1.0, synthetic=True).frame_rate_hz == FRAME_RATE_HZ
+    assert _frame_rate(tmp_path, 20.0, synthetic=True) == 20.0 * FRAME_RATE_HZ
+    assert _frame_rate(tmp_path, 1.0, synthetic=True) == FRAME_RATE_HZ
 
 
 @pytest.mark.parametrize("speed", [0.5, 0.0, 5000.0])
