@@ -17,6 +17,7 @@ BENCHMARKS: dict[str, str] = {
     "decision": "backend.bench.decision",
     "road": "backend.bench.road",
     "sessions": "backend.bench.sessions",
+    "training": "backend.bench.training",
 }
 
 

@@ -29,6 +29,9 @@ How one sub-step is reproduced (``Road.act`` then ``Road.step``):
   ``dx * 1.0 + dy * 0.0``: both products are exact, so whatever order or fusing the dot uses, the result is
   ``dx`` unless every term is a zero (likewise the lateral coordinate is ``dy`` unless ``dy`` is ``-0.0``). Those
   rare elements (and non-finite ones) are computed by the stock ``local_coordinates``.
+* **Hand-over.** ``act`` gathers the state and writes the commands; ``step`` of the same sub-step takes both
+  from ``act`` as arrays (:class:`_Commands`) instead of reading them back, since nothing moves a vehicle in
+  between.
 * **Random draws.** A sub-step of IDM vehicles draws no random number unless a vehicle reaches the end of its
   lane (``follow_road``); then, as for anything else the vector path does not cover (other vehicle classes,
   routes, several roads, recorded histories, road objects), the whole sub-step takes the scalar path of
@@ -42,6 +45,7 @@ pairs that a broad phase keeps (only pairs with a vehicle that checks collisions
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -50,7 +54,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
 
 from backend.envs import exactmath
-from backend.envs.fastroad import CachedStraightLane, FastRoad, candidate_pairs
+from backend.envs.fastroad import BROAD_PHASE_SLACK, CachedStraightLane, FastRoad
 
 if TYPE_CHECKING:
     from highway_env.road.road import LaneIndex, RoadNetwork
@@ -159,6 +163,7 @@ class VectorRoad(FastRoad):
         self._layout: tuple[RoadNetwork, StraightRoad | None] | None = None
         self._split_memo: tuple[tuple[int, ...], tuple[list[int], list[int]] | None] | None = None
         self._split_vehicles: tuple[Vehicle, ...] = ()
+        self._commands: _Commands | None = None
 
     # -- applicability ------------------------------------------------------------------------------------
 
@@ -198,6 +203,7 @@ class VectorRoad(FastRoad):
 
     def act(self) -> None:
         """Every vehicle's decision, the IDM vehicles' all at once (module docstring)."""
+        self._commands = None
         split = self._split()
         road = self.straight_road() if split is not None else None
         if split is None or road is None or not split[0]:
@@ -215,7 +221,10 @@ class VectorRoad(FastRoad):
             return
         for row in other_rows:
             vehicles[row].act()
-        _Decisions(traffic, road, rows, vehicles).apply()
+        decisions = _Decisions(traffic, road, rows, vehicles)
+        steering, acceleration = decisions.apply()
+        assert self._split_memo is not None  # set by _split
+        self._commands = _Commands.of(self._split_memo[0], traffic, decisions.rows, steering, acceleration)
 
     # -- Road.step ------------------------------------------------------------------------------------------
 
@@ -229,9 +238,12 @@ class VectorRoad(FastRoad):
         self.clear_coordinate_caches()
         idm_rows, other_rows = split
         vehicles = self.vehicles
+        commands, self._commands = self._commands, None
+        assert self._split_memo is not None  # set by _split
+        state = None if commands is None else commands.state(self._split_memo[0], idm_rows)
         for row in other_rows:
             vehicles[row].step(dt)
-        _step_idm([vehicles[row] for row in idm_rows], road, dt)
+        _step_idm([vehicles[row] for row in idm_rows], road, dt, state)
         for i, j in checked_pairs(vehicles, dt):
             vehicles[i].handle_collisions(vehicles[j], dt)
 
@@ -239,10 +251,38 @@ class VectorRoad(FastRoad):
 # -- state ------------------------------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class _Commands:
+    """What ``step`` reads from the vehicles right after ``act`` on the vector path, handed over as arrays.
+
+    Between ``Road.act`` and ``Road.step`` of a sub-step nothing moves a vehicle: positions, speeds, headings and
+    crash flags are the ones ``act`` gathered, and the commands are the ones it wrote. ``key`` is the road's
+    vehicle-list memo key of that ``act``; ``step`` uses the hand-over only for the same key and consumes it
+    (every ``act`` replaces or clears it), and otherwise reads the vehicles."""
+
+    key: tuple[int, ...]
+    state_: Array  # (n, 7): x, y, speed, heading, crashed, steering, acceleration; row = position in the list
+
+    @classmethod
+    def of(cls, key: tuple[int, ...], traffic: _Traffic, rows: Array, steering: Array, acceleration: Array):
+        n = traffic.speed.size
+        state = np.zeros((n, 7), dtype=np.float64)
+        state[:, 0], state[:, 1] = traffic.x, traffic.y
+        state[:, 2], state[:, 3], state[:, 4] = traffic.speed, traffic.heading, traffic.crashed
+        state[rows, 5], state[rows, 6] = steering, acceleration  # crashed vehicles' commands are overridden
+        return cls(key, state)
+
+    def state(self, key: tuple[int, ...], rows: list[int]) -> Array | None:
+        """The (len(rows), 7) state of ``_step_idm`` for the IDM rows, or None when ``key`` is not this act's."""
+        return self.state_[rows] if key is self.key else None
+
+
 @dataclass
 class _Traffic:
     """Every vehicle's state as arrays, row = position in the road's list."""
 
+    x: Array
+    y: Array
     heading: Array
     speed: Array
     lane: Array  # lane number k
@@ -287,8 +327,11 @@ class _Traffic:
             dtype=np.float64,
         )
         heading = scalars[:, 0].copy()
-        s, r = road.coordinates(position[:, 0].copy(), position[:, 1].copy())
+        x, y = position[:, 0].copy(), position[:, 1].copy()
+        s, r = road.coordinates(x, y)
         return cls(
+            x=x,
+            y=y,
             heading=heading,
             speed=scalars[:, 1].copy(),
             lane=np.array(lane, dtype=np.intp),
@@ -313,14 +356,21 @@ class _Traffic:
 
 
 def _clip(x: Array, low: float, high: float) -> Array:
-    """``np.clip`` of each scalar, with its tie and NaN rules (see :func:`backend.envs.scalarclip.scalar_clip`)."""
-    low_bounded = np.where(x < low, low, x)
+    """``np.clip`` of each scalar, with its tie and NaN rules (see :func:`backend.envs.scalarclip.scalar_clip`),
+    for ``low <= high`` (every call here): ``x`` itself (not a copy) when no element is outside the bounds."""
+    below, above = x < low, x > high
+    if not (below | above).any():
+        return x  # a NaN compares false both ways and stays, as in the two np.where below
+    low_bounded = np.where(below, low, x)
     return np.where(low_bounded > high, high, low_bounded)
 
 
 def _not_zero(x: Array, eps: float = 1e-2) -> Array:
-    """``highway_env.utils.not_zero`` of each element."""
-    return np.where(np.abs(x) > eps, x, np.where(x >= 0, eps, -eps))
+    """``highway_env.utils.not_zero`` of each element (``x`` itself, not a copy, when every ``|x| > eps``)."""
+    large = np.abs(x) > eps
+    if large.all():
+        return x
+    return np.where(large, x, np.where(x >= 0, eps, -eps))
 
 
 def _wrap_to_pi(x: Array) -> Array:
@@ -382,8 +432,9 @@ class _Decisions:
 
     # decisions -----------------------------------------------------------------------------------------------
 
-    def apply(self) -> None:
-        """Lane decisions in list order, then each acting vehicle's command (``IDMVehicle.act``)."""
+    def apply(self) -> tuple[Array, Array]:
+        """Lane decisions in list order, then each acting vehicle's command (``IDMVehicle.act``): returns the
+        steering and acceleration commands of the acting rows (``self.rows``), as written to the vehicles."""
         t, rows, n, lanes = self.t, self.rows, self.n, len(self.road.lanes)
         lane, target = t.lane, t.target
         changers = rows[t.lane_change[rows]]
@@ -425,9 +476,10 @@ class _Decisions:
         current, on_target = behind_front[rows, own], behind_front[rows, final]
         # min(current, on_target) during a lane change, then the clip
         acceleration = np.where((own != final) & (on_target < current), on_target, current)
-        acceleration = list(_clip(acceleration, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX))
-        for row, steer, accelerate in zip(rows.tolist(), steering, acceleration, strict=True):
+        acceleration = _clip(acceleration, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX)
+        for row, steer, accelerate in zip(rows.tolist(), list(steering), list(acceleration), strict=True):
             vehicles[row].action = {"steering": steer, "acceleration": accelerate}
+        return steering, acceleration
 
     def abort_candidates(self, ongoing: Array) -> dict[int, list[int]]:
         """For each vehicle changing lane: the vehicles within its desired gap that would make it abort, were
@@ -448,7 +500,7 @@ class _Decisions:
 
     # commands ----------------------------------------------------------------------------------------------
 
-    def steering(self, rows: Array, target: Array) -> list:
+    def steering(self, rows: Array, target: Array) -> Array:
         """``ControlledVehicle.steering_control(target lane)``, then ``IDMVehicle.act``'s clip, per vehicle.
 
         The lane heading ahead is the lane's heading: a straight lane's does not depend on the coordinate."""
@@ -463,7 +515,7 @@ class _Decisions:
         slip_angle = exactmath.arcsin(_clip(IDMVehicle.LENGTH / 2 / speed_not_zero * heading_rate_command, -1, 1))
         steering_angle = exactmath.arctan(2 * exactmath.tan(slip_angle))
         limit = IDMVehicle.MAX_STEERING_ANGLE
-        return list(_clip(_clip(steering_angle, -limit, limit), -limit, limit))
+        return _clip(steering_angle, -limit, limit)  # stock clips twice with the same bounds: the same value
 
 
 class _MobilCandidates:
@@ -527,15 +579,13 @@ def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
     query meets the querying vehicle only in the run of keys equal to its own, never among the smaller ones.
     """
     n, lanes = s.shape
-    flat = s.T.ravel()  # lane-major: entry k * n + i
-    by_value = np.argsort(flat)
-    ordered = flat[by_value]
-    distinct = np.empty(flat.size, dtype=np.intp)
-    distinct[0] = 0
-    np.cumsum(ordered[1:] != ordered[:-1], out=distinct[1:])
-    key = np.empty(flat.size, dtype=np.intp)
-    key[by_value] = distinct
-    key += np.repeat(np.arange(lanes) * flat.size, n)
+    lane_offset, query_lane, query_row = _query_layout(n, lanes)
+    # lane-major entries k * n + i; when every lane starts at the same x, a vehicle's coordinate is the same on
+    # every lane and one column is ranked (ranks within a lane compare as the ranks among all coordinates do;
+    # NaNs take the general path)
+    same_on_every_lane = bool((s == s[:, :1]).all())
+    key = np.tile(_ranks(s[:, 0]), lanes) if same_on_every_lane else _ranks(s.T.ravel())
+    key += lane_offset
 
     member_at = np.flatnonzero(members.T.ravel())  # by lane, then list order
     m = member_at.size
@@ -555,8 +605,6 @@ def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
     run = np.cumsum(starts_run) - 1
     run_first, run_last = run_starts[run], run_ends[run]
 
-    query_lane = np.repeat(np.arange(lanes), n)
-    query_row = np.tile(np.arange(n), lanes)
     at = np.searchsorted(sorted_keys, key, side="left")  # first key >= the query: the start of a run
     below = np.maximum(at - 1, 0)
     rear = np.where((at > 0) & (lane_of[below] == query_lane), who[run_first[below]], -1)
@@ -574,12 +622,35 @@ def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
     return front.reshape(lanes, n).T.copy(), rear.reshape(lanes, n).T.copy()
 
 
+def _ranks(values: Array) -> Array:
+    """Each value's rank among the distinct values (equal values, equal ranks), as intp."""
+    by_value = np.argsort(values)
+    ordered = values[by_value]
+    distinct = np.empty(values.size, dtype=np.intp)
+    distinct[0] = 0
+    np.cumsum(ordered[1:] != ordered[:-1], out=distinct[1:])
+    rank = np.empty(values.size, dtype=np.intp)
+    rank[by_value] = distinct
+    return rank
+
+
+@functools.lru_cache(maxsize=16)
+def _query_layout(n: int, lanes: int) -> tuple[Array, Array, Array]:
+    """For the lane-major entries k * n + i of :func:`_neighbours`: the key offset of lane k (n * lanes * k,
+    above any rank), k and i (read-only; memoised, the shape rarely changes)."""
+    lane = np.repeat(np.arange(lanes), n)
+    arrays = (lane * (n * lanes), lane, np.tile(np.arange(n), lanes))
+    for array in arrays:
+        array.flags.writeable = False
+    return arrays
+
+
 # -- Road.step for the IDM vehicles -----------------------------------------------------------------------------
 
 
-def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float) -> None:
-    """``IDMVehicle.step(dt)`` of every vehicle: clip the command, bicycle model, closest lane (stock order)."""
-    state = np.array(
+def _vehicle_state(vehicles: list[Vehicle]) -> Array:
+    """Each vehicle's (x, y, speed, heading, crashed, steering, acceleration) as ``Vehicle.step`` reads them."""
+    return np.array(
         [
             (
                 v.position[0],
@@ -594,6 +665,15 @@ def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float) -> None:
         ],
         dtype=np.float64,
     )
+
+
+def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Array | None = None) -> None:
+    """``IDMVehicle.step(dt)`` of every vehicle: clip the command, bicycle model, closest lane (stock order).
+
+    ``state`` is the vehicles' (x, y, speed, heading, crashed, steering, acceleration) when the caller has it
+    (:class:`_Commands`); otherwise it is read from the vehicles."""
+    if state is None:
+        state = _vehicle_state(vehicles)
     x, y, speed, heading, crashed, steering, command = state.T
     crashed = crashed != 0
     # Vehicle.clip_actions
@@ -671,30 +751,102 @@ SEPARATION_MARGIN = 1e-6
 def checked_pairs(vehicles: list[Vehicle], dt: float) -> list[tuple[int, int]]:
     """The pairs (i < j), in lexicographic order, on which ``handle_collisions`` may do anything.
 
-    :func:`~backend.envs.fastroad.candidate_pairs`, less the pairs where neither vehicle checks collisions, less
-    the pairs that the separating-axis test of ``utils.are_polygons_intersecting`` provably separates, both now
-    and after the relative displacement, along an edge normal of the first vehicle's rectangle, by more than
+    :func:`~backend.envs.fastroad.candidate_pairs`' broad phase (the same bound, computed here over the same
+    gathered arrays), less the pairs where neither vehicle checks collisions, less the pairs that the
+    separating-axis test of ``utils.are_polygons_intersecting`` provably separates, both now and after the
+    relative displacement, along an edge normal of the first vehicle's rectangle, by more than
     :data:`SEPARATION_MARGIN` (then stock finds ``intersecting`` and ``will_intersect`` both false and the call
-    changes nothing). Cars side by side on adjacent lanes are such pairs.
+    changes nothing). Cars side by side on adjacent lanes are such pairs. One gather of every vehicle, one pass
+    over all pairs: no per-pair Python.
     """
-    checks = [v.check_collisions for v in vehicles]
-    if not any(checks):
+    n = len(vehicles)
+    if n < 2:
         return []
-    pairs = [(i, j) for i, j in candidate_pairs(vehicles, dt) if checks[i] or checks[j]]
-    if not pairs:
-        return pairs
-    first = [vehicles[i] for i, _ in pairs]
-    second = [vehicles[j] for _, j in pairs]
-    a = np.array([(v.position[0], v.position[1], v.heading, v.speed, v.LENGTH, v.WIDTH) for v in first])
-    b = np.array([(v.position[0], v.position[1], v.heading, v.speed, v.LENGTH, v.WIDTH) for v in second])
-    cos_a, sin_a, cos_b, sin_b = np.cos(a[:, 2]), np.sin(a[:, 2]), np.cos(b[:, 2]), np.sin(b[:, 2])
-    relative = (a[:, 3:4] * np.stack([cos_a, sin_a], 1) - b[:, 3:4] * np.stack([cos_b, sin_b], 1)) * dt
-    separated = np.zeros(len(pairs), dtype=bool)
-    for axis_x, axis_y, half_a in ((cos_a, sin_a, a[:, 4] / 2), (-sin_a, cos_a, a[:, 5] / 2)):
-        centre_gap = np.abs((b[:, 0] - a[:, 0]) * axis_x + (b[:, 1] - a[:, 1]) * axis_y)
-        half_b = b[:, 4] / 2 * np.abs(cos_b * axis_x + sin_b * axis_y) + b[:, 5] / 2 * np.abs(
+    state = np.array(
+        [
+            (p[0], p[1], v.heading, v.speed, v.LENGTH, v.WIDTH, v.diagonal, v.check_collisions)
+            for v in vehicles
+            for p in (v.position,)
+        ],
+        dtype=np.float64,
+    )
+    checks = state[:, 7] != 0
+    if not checks.any():
+        return []
+    x, y, heading, speed, length, width, diagonal = state[:, :7].T
+    reach = np.maximum(speed, 0.0) * dt
+    first, second = _broad_phase(x, y, diagonal, reach, checks)
+    if first.size == 0:
+        return []
+    cos, sin = np.cos(heading), np.sin(heading)
+    cos_a, sin_a, cos_b, sin_b = cos[first], sin[first], cos[second], sin[second]
+    speed_a, speed_b = speed[first], speed[second]
+    relative_x = (speed_a * cos_a - speed_b * cos_b) * dt
+    relative_y = (speed_a * sin_a - speed_b * sin_b) * dt
+    gap_x, gap_y = x[second] - x[first], y[second] - y[first]
+    half_length_b, half_width_b = length[second] / 2, width[second] / 2
+    separated = np.zeros(first.size, dtype=bool)
+    for axis_x, axis_y, half_a in ((cos_a, sin_a, length[first] / 2), (-sin_a, cos_a, width[first] / 2)):
+        centre_gap = np.abs(gap_x * axis_x + gap_y * axis_y)
+        half_b = half_length_b * np.abs(cos_b * axis_x + sin_b * axis_y) + half_width_b * np.abs(
             -sin_b * axis_x + cos_b * axis_y
         )
-        sweep = np.abs(relative[:, 0] * axis_x + relative[:, 1] * axis_y)
+        sweep = np.abs(relative_x * axis_x + relative_y * axis_y)
         separated |= centre_gap - half_a - half_b - sweep > SEPARATION_MARGIN
-    return [pair for pair, skip in zip(pairs, separated.tolist(), strict=True) if not skip]
+    keep = ~separated
+    return list(zip(first[keep].tolist(), second[keep].tolist(), strict=True))
+
+
+def _broad_phase(x: Array, y: Array, diagonal: Array, reach: Array, checks: Array) -> tuple[Array, Array]:
+    """The pairs (i < j) that :func:`~backend.envs.fastroad.candidate_pairs` keeps and in which a vehicle checks
+    collisions, in lexicographic order, as two index arrays.
+
+    Sort and sweep instead of all n^2 pairs: the pairs within the widest bound of any pair along x (the bound's
+    arithmetic is monotone in its non-negative inputs, and the window is wider still by far more than the
+    rounding of ``x + window``), then ``candidate_pairs``' own test, operand for operand, on those."""
+    n = x.size
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        return _all_pairs(x, y, diagonal, reach, checks)
+    relative_slack, absolute_slack = BROAD_PHASE_SLACK
+    widest_diagonal, widest_reach = diagonal.max(), reach.max()
+    widest = ((widest_diagonal + widest_diagonal) / 2 + widest_reach) * (1 + relative_slack) + absolute_slack
+    window = widest * (1 + 1e-9) + 1e-9
+    order = np.argsort(x, kind="stable")
+    xs = x[order]
+    counts = np.searchsorted(xs, xs + window, side="right") - np.arange(1, n + 1)  # partners after each, in x
+    total = int(counts.sum())
+    if total == 0:
+        return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
+    low = np.repeat(np.arange(n), counts)
+    high = low + 1 + np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    a, b = order[low], order[high]
+    first, second = np.minimum(a, b), np.maximum(a, b)
+    bound = ((diagonal[first] + diagonal[second]) / 2 + reach[first]) * (1 + relative_slack) + absolute_slack
+    close = (np.abs(x[second] - x[first]) <= bound) & (np.abs(y[second] - y[first]) <= bound)
+    close &= checks[first] | checks[second]
+    first, second = first[close], second[close]
+    lexicographic = np.argsort(first * n + second)
+    return first[lexicographic], second[lexicographic]
+
+
+def _all_pairs(x: Array, y: Array, diagonal: Array, reach: Array, checks: Array) -> tuple[Array, Array]:
+    """:func:`_broad_phase` over all n^2 pairs (positions that are not all finite)."""
+    radius = (diagonal[:, None] + diagonal[None, :]) / 2 + reach[:, None]
+    relative_slack, absolute_slack = BROAD_PHASE_SLACK
+    bound = radius * (1 + relative_slack) + absolute_slack
+    close = (np.abs(x[None, :] - x[:, None]) <= bound) & (np.abs(y[None, :] - y[:, None]) <= bound)
+    close &= checks[:, None] | checks[None, :]
+    close &= _upper_triangle(x.size)
+    first, second = np.nonzero(close)
+    return first, second
+
+
+_UPPER: dict[int, Array] = {}
+
+
+def _upper_triangle(n: int) -> Array:
+    """The (n, n) mask of i < j (memoised per n: the number of vehicles rarely changes)."""
+    mask = _UPPER.get(n)
+    if mask is None:
+        mask = _UPPER[n] = np.triu(np.ones((n, n), dtype=bool), k=1)
+    return mask

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from highway_env import utils
+from highway_env.road.lane import StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle, LinearVehicle
 from hypothesis import given, settings
@@ -13,7 +15,7 @@ from hypothesis import strategies as st
 from backend.envs import exactmath
 from backend.envs.fastroad import FastRoad
 from backend.envs.highway import InterjectHighwayEnv, traffic_state
-from backend.envs.vectorroad import StraightRoad, VectorRoad, _neighbours
+from backend.envs.vectorroad import StraightRoad, VectorRoad, _all_pairs, _broad_phase, _clip, _neighbours, _not_zero
 from tests.envs.equivalence import ALL_SEEDS, CI_SEEDS, assert_episodes_equal, decision_state
 
 DEFAULT_SEEDS = (0, 1)
@@ -103,16 +105,27 @@ def test_dense_close_traffic_with_lane_changes_and_aborts_equals_stock() -> None
     _run_both(cars, sub_steps=90)
 
 
-def tie_heavy_road(slots: list[tuple[int, int, float]]) -> Road:
-    """A road with cars on a coarse grid of positions, so that many share a longitudinal coordinate."""
-    road = VectorRoad(network=RoadNetwork.straight_road_network(4, speed_limit=30))
+def staggered_network(stagger: float) -> RoadNetwork:
+    """Four parallel lanes of equal length along x, lane k starting at x = k * stagger."""
+    network = RoadNetwork()
+    for k in range(4):
+        start = np.array([k * stagger, 4.0 * k])
+        network.add_lane("0", "1", StraightLane(start, start + np.array([10000.0, 0.0]), width=4.0, speed_limit=30))
+    return network
+
+
+def tie_heavy_road(slots: list[tuple[int, int, float]], stagger: float = 0.0) -> Road:
+    """A road with cars on a coarse grid of positions, so that many share a longitudinal coordinate (with a
+    ``stagger``, lanes start at different x: coordinates differ per lane and every one is ranked)."""
+    network = RoadNetwork.straight_road_network(4, speed_limit=30) if stagger == 0.0 else staggered_network(stagger)
+    road = VectorRoad(network=network)
     for lane, slot, lateral in slots:
         position = np.array([100.0 + 2.5 * slot, 4.0 * lane + lateral])
         road.vehicles.append(IDMVehicle(road, position, 0.0, 25.0))
     return road
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(
     slots=st.lists(
         st.tuples(st.integers(0, 3), st.integers(0, 6), st.sampled_from([0.0, 0.0, 1.5, -2.9, 2.9, 6.5])),
@@ -120,8 +133,9 @@ def tie_heavy_road(slots: list[tuple[int, int, float]]) -> Road:
         max_size=25,
     )
 )
-def test_neighbour_tables_keep_the_stock_tie_rules(slots: list[tuple[int, int, float]]) -> None:
-    road = tie_heavy_road(slots)
+@pytest.mark.parametrize("stagger", [0.0, 2.5, 0.7])
+def test_neighbour_tables_keep_the_stock_tie_rules(slots: list[tuple[int, int, float]], stagger: float) -> None:
+    road = tie_heavy_road(slots, stagger)
     straight = road.straight_road()
     assert straight is not None
     x = np.array([v.position[0] for v in road.vehicles])
@@ -156,3 +170,34 @@ def test_a_road_of_several_segments_is_not_a_straight_road() -> None:
     network = RoadNetwork.straight_road_network(2, speed_limit=30)
     RoadNetwork.straight_road_network(2, start=10000.0, speed_limit=30, nodes_str=("1", "2"), net=network)
     assert StraightRoad.of(VectorRoad(network=network).network) is None
+
+
+def test_the_sort_and_sweep_broad_phase_keeps_the_all_pairs_set_in_order() -> None:
+    # Random traffic of every density, some on a 1 m grid (equal x), some vehicles that do not check collisions.
+    rng = np.random.default_rng(11)
+    for trial in range(400):
+        n = int(rng.integers(2, 60))
+        x = rng.uniform(0.0, float(rng.choice([20.0, 200.0, 2000.0])), n)
+        if trial % 4 == 0:
+            x = np.round(x)
+        y = rng.choice([0.0, 4.0, 8.0, 12.0], n) + rng.normal(0.0, float(rng.choice([0.0, 0.5])), n)
+        diagonal = np.full(n, np.sqrt(5.0**2 + 2.0**2))
+        reach = np.maximum(rng.normal(25.0, 5.0, n), 0.0) / 15
+        checks = rng.random(n) < 0.9
+        swept, every = _broad_phase(x, y, diagonal, reach, checks), _all_pairs(x, y, diagonal, reach, checks)
+        assert np.array_equal(swept[0], every[0]) and np.array_equal(swept[1], every[1]), trial
+    # the bound is (5.4 + 5.4) / 2 + 2.0 = 7.4 m: cars 7 m apart are a pair, cars 30 m or 37 m apart are not
+    close = _all_pairs(np.array([0.0, 7.0, 37.0]), np.zeros(3), np.full(3, 5.4), np.full(3, 2.0), np.ones(3, bool))
+    assert (close[0].tolist(), close[1].tolist()) == ([0], [1])
+
+
+def test_the_clip_and_not_zero_shortcuts_equal_numpy_on_each_scalar() -> None:
+    rng = np.random.default_rng(3)
+    special = [0.0, -0.0, np.nan, np.inf, -np.inf, 1.0, -1.0, 0.01, -0.01, 1e-300, np.pi / 4, -np.pi / 4]
+    values = np.concatenate([rng.normal(0.0, 2.0, 3000), special])
+    for low, high in [(-1, 1), (0, 30), (-np.pi / 4, np.pi / 4), (-6.0, 6.0)]:
+        for x in (values, np.clip(values, low, high), values[:3]):  # some to clip, none to clip, a few
+            expected = np.array([np.clip(v, low, high) for v in x])
+            assert exactmath._same(_clip(x.copy(), low, high), expected), (low, high)
+    for x in (values, values + 5, np.abs(values) + 1):
+        assert exactmath._same(_not_zero(x.copy()), np.array([utils.not_zero(v) for v in x], dtype=np.float64))
