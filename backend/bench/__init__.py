@@ -18,6 +18,7 @@ BENCHMARKS: dict[str, str] = {
     "road": "backend.bench.road",
     "sessions": "backend.bench.sessions",
     "network": "backend.bench.network",
+    "training": "backend.bench.training",
 }
 
 
