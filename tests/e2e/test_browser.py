@@ -94,8 +94,11 @@ def _drive(page: Page, next_heading: str, screenshots: Path | None, *, reload_af
             page.reload()
             reloaded = True
             # Resumed where the server left it: driving again without Start or countdown, time left carried on.
-            expect(page.locator(".drive-state, .query:not([hidden])").first).to_be_visible()
-            expect(page.locator(".drive-state")).to_have_text(re.compile("^(Driving|The car is asking)"))
+            # A loaded machine's server has taken over 4 s to answer a new connection: wait up to 30 s.
+            expect(page.locator(".drive-state, .query:not([hidden])").first).to_be_visible(timeout=30_000)
+            expect(page.locator(".drive-state")).to_have_text(
+                re.compile("^(Driving|The car is asking)"), timeout=30_000
+            )
             expect(page.get_by_role("button", name="Start the drive")).to_be_hidden()
             assert _time_left(page) <= before
         elif screenshots is not None and answers > 0 and _time_left(page) < 15:
