@@ -21,6 +21,7 @@ from typing import Annotated
 import numpy as np
 import pandas as pd
 import typer
+import yaml
 
 from analysis.data import StudyData, load_study
 from analysis.differences import gap_shares
@@ -28,6 +29,7 @@ from analysis.metrics import participant_metrics, stated_by_participant, stated_
 from analysis.report import proposed_and_baselines
 from backend.compute import Compute, ComputeSettings, run_jobs
 from backend.envs.highway import InterjectHighwayEnv
+from backend.envs.safety import safety_filter
 from backend.envs.tasks import DrivingTask
 from models.driving.artifact import PRETRAINED_DIR, load_network, load_task_prior, read_manifest
 from models.driving.evaluate import drive_greedy
@@ -37,14 +39,23 @@ class KnownTaskError(ValueError):
     """The study ran with another network than the one given."""
 
 
-def drive_known_task(job: tuple[Path, DrivingTask, int, float]) -> tuple[list[float], list[int]]:
-    """The ego's speeds [m/s] and lanes over the sub-steps of one greedy drive of ``task`` on scenario ``seed``."""
-    model_dir, task, seed, duration_s = job
+def drive_known_task(job: tuple[Path, DrivingTask, int, float, int]) -> tuple[list[float], list[int]]:
+    """The ego's speeds [m/s] and lanes over the sub-steps of one greedy drive of ``task`` on scenario ``seed``,
+    through the study's safety filter (``safety_steps``; 0: none) as the study's robot drove."""
+    model_dir, task, seed, duration_s, safety_steps = job
     network, prior = load_network(model_dir), load_task_prior(model_dir)
     env = InterjectHighwayEnv(config={"duration": duration_s, "task_prior": prior.name}, conditioned=True)
-    trajectory = drive_greedy(network, env, task, seed)
+    trajectory = drive_greedy(network, env, task, seed, safety_filter(safety_steps))
     env.close()
     return trajectory.speeds.tolist(), trajectory.lanes.tolist()
+
+
+def study_safety_steps(protocol_text: str) -> int:
+    """The study protocol's ``episodes.safety_filter_steps`` (0 where it has none): the ceiling drives as its
+    robot did. Read from the stored text alone, so studies of older protocol versions read as unfiltered."""
+    protocol = yaml.safe_load(protocol_text) or {}
+    episodes = protocol.get("episodes") if isinstance(protocol, dict) else None
+    return int(episodes.get("safety_filter_steps", 0)) if isinstance(episodes, dict) else 0
 
 
 def known_task_metrics(
@@ -58,6 +69,7 @@ def known_task_metrics(
     prior, network_prior = study_prior(data), load_task_prior(model_dir)
     if prior != network_prior:
         raise KnownTaskError(f"the study's task prior is {prior.name!r}, the network's {network_prior.name!r}")
+    safety_steps = study_safety_steps(data.protocol_text)
     episodes = study_episodes(data).merge(data["episodes"][["id", "seed"]], left_on="episode_id", right_on="id")
     preferences = stated_by_participant(data)
     people, jobs = [], []
@@ -67,7 +79,7 @@ def known_task_metrics(
             continue
         scenarios = sorted(set(zip(group["seed"].astype(int), group["duration_s"].astype(float), strict=True)))
         people.append((participant, task, preferences[participant]["priority"], len(scenarios)))
-        jobs += [(model_dir, task, seed, duration) for seed, duration in scenarios]
+        jobs += [(model_dir, task, seed, duration, safety_steps) for seed, duration in scenarios]
     drives = iter(run_jobs(drive_known_task, jobs, compute, desc="known-task drives"))
     rows = []
     for participant, task, priority, count in people:

@@ -22,6 +22,7 @@ import numpy as np
 
 from backend.compute import Compute, run_jobs
 from backend.envs.highway import InterjectHighwayEnv, RewardFeatures, SubStep, task_reward
+from backend.envs.safety import SafetyFilter
 from backend.envs.tasks import DrivingTask, sample_tasks
 from models.driving.artifact import MANIFEST_FILE, PRETRAINED_DIR, Role, load_network, load_task_prior
 
@@ -71,15 +72,19 @@ class Trajectory:
         return np.array([s.speed * float(np.cos(s.heading)) for s in self.substeps], dtype=float)
 
 
-def drive_greedy(network, env: InterjectHighwayEnv, task: DrivingTask, traffic_seed: int) -> Trajectory:
-    """One episode of ``task``'s greedy policy ``argmax_a Q(s, a; task)`` (``env`` has the network's prior)."""
+def drive_greedy(
+    network, env: InterjectHighwayEnv, task: DrivingTask, traffic_seed: int, safety: SafetyFilter | None = None
+) -> Trajectory:
+    """One episode of ``task``'s greedy policy ``argmax_a Q(s, a; task)`` (``env`` has the network's prior),
+    through ``safety``'s filter when given (:mod:`backend.envs.safety`)."""
     features_row = network.task_features(task.encode(env.prior)[None])
     obs, _ = env.reset(seed=traffic_seed, options={"task": task})
     features: list[RewardFeatures] = []
     substeps: list[SubStep] = []
     while True:
         q = network.q_from_features(network.observation_part(obs), features_row)[0]
-        obs, _, terminated, truncated, info = env.step(int(np.argmax(q)))
+        action = int(np.argmax(q)) if safety is None else safety.choose(env, q).action
+        obs, _, terminated, truncated, info = env.step(action)
         features.append(info["features"])
         substeps += info["substeps"]
         if terminated or truncated:

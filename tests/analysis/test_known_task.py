@@ -7,9 +7,10 @@ import pytest
 import sqlalchemy as sa
 
 from analysis.data import load_study
-from analysis.known_task import KnownTaskError, drive_known_task, known_task_metrics
+from analysis.known_task import KnownTaskError, drive_known_task, known_task_metrics, study_safety_steps
 from analysis.metrics import stated_preferences, stated_task, study_prior
 from backend.compute import Compute
+from backend.envs.tasks import default_task
 from tests.analysis.factories import EpisodeSpec, ParticipantSpec, build_database
 from tests.devmodel import export_development_network
 
@@ -39,7 +40,7 @@ def test_each_participant_gets_the_metric_of_their_priority_from_their_own_drive
     seeds = sorted(set(data["episodes"]["seed"]))  # each distinct scenario once
     for participant in ("speedy", "laner"):
         task = stated_task(preferences.loc[participant], study_prior(data))
-        drives = [drive_known_task((model_dir, task, int(seed), 1.0)) for seed in seeds]
+        drives = [drive_known_task((model_dir, task, int(seed), 1.0, 0)) for seed in seeds]
         speeds = np.concatenate([d[0] for d in drives])
         lanes = np.concatenate([d[1] for d in drives])
         assert len(speeds) == 15 * len(seeds)  # one 1 s policy step per drive, 15 sub-steps each
@@ -85,3 +86,19 @@ def typer_app(function):
     app = typer.Typer()
     app.command()(function)
     return app
+
+
+def test_the_ceiling_drives_through_the_studys_safety_filter(model_dir):
+    """Seed 11 crashes this network's default-task drive after 6 s; the filter the study's protocol sets drives
+    it to the end, and seeds where it never vetoes are the same drive either way."""
+    task = default_task()
+    plain, filtered = (drive_known_task((model_dir, task, 11, 8.0, steps)) for steps in (0, 2))
+    assert (len(plain[0]), len(filtered[0])) == (90, 120)
+    assert drive_known_task((model_dir, task, 0, 8.0, 0)) == drive_known_task((model_dir, task, 0, 8.0, 2))
+
+
+def test_the_studys_filter_setting_is_read_from_its_stored_protocol():
+    assert study_safety_steps("slug: s\nepisodes:\n  per_condition: 5\n  safety_filter_steps: 2\n") == 2
+    assert study_safety_steps("slug: s\nepisodes:\n  per_condition: 5\n") == 0
+    assert study_safety_steps("slug: study\n") == 0
+    assert study_safety_steps("") == 0
