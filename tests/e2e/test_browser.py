@@ -17,6 +17,7 @@ import pytest
 from playwright.sync_api import Browser, Page, expect
 from sqlalchemy import select
 
+from analysis.bots.bot import LIKERT_LABELS
 from analysis.metrics import LIKERT_ITEMS
 from backend.server.db.models import Episode, Participant, Query, QueryStatus, SurveyAnswer
 from tests.e2e.conftest import ADMIN_TOKEN, VIEWPORT, LiveServer
@@ -113,15 +114,7 @@ def _rate_block(page: Page, label: str, points: list[int]) -> None:
     _heading(page, f"About this car: {label}")
     for item, point in zip(LIKERT_ITEMS, points, strict=True):
         page.locator(f'[data-item="{item}"]').get_by_text(
-            [
-                "Strongly disagree",
-                "Disagree",
-                "Somewhat disagree",
-                "Neither agree nor disagree",
-                "Somewhat agree",
-                "Agree",
-                "Strongly agree",
-            ][point - 1],
+            LIKERT_LABELS[point - 1],
             exact=True,
         ).click()
     page.get_by_role("button", name="Continue").click()

@@ -16,6 +16,7 @@ import pytest
 from playwright.sync_api import Browser, Page, expect
 from sqlalchemy import select
 
+from analysis.bots.bot import LIKERT_LABELS
 from analysis.metrics import LIKERT_ITEMS
 from backend.server.db.models import Episode, Participant, ParticipantStatus, Query, QueryStatus
 from backend.server.settings import PROJECT_ROOT
@@ -34,15 +35,6 @@ screening:
   screened_out: {{prolific_redirect_url: "{RETURN_URL}"}}
 """
 PHONE = {"width": 390, "height": 664}
-LIKERT_LABELS = [
-    "Strongly disagree",
-    "Disagree",
-    "Somewhat disagree",
-    "Neither agree nor disagree",
-    "Somewhat agree",
-    "Agree",
-    "Strongly agree",
-]
 
 
 def _prolific(pid: str) -> str:
