@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from analysis.sweeps.driving import DrivingPoint, DrivingSweepConfig, run_driving_point
-from backend.compute import Compute, run_jobs
+from analysis.sweeps.driving import DrivingPoint, DrivingSweepConfig, run_driving_points
+from backend.compute import Compute
 
 #: search brackets per method: (low, high, log-scale search)
 BRACKETS: dict[str, tuple[float, float, bool]] = {
@@ -56,6 +56,60 @@ def check_bracket(method: str, bracket: tuple[float, float]) -> None:
         raise ValueError(f"{method}: bracket {bracket[0]:g},{bracket[1]:g} must satisfy {limits}")
 
 
+class Bisection:
+    """One bisection's state (in log space for the thresholds), advanced one evaluation at a time, so that
+    several conditions' searches can share one pool of workers round by round (:func:`calibrate_conditions`).
+
+    It stops after ``iterations`` evaluations, or at the first one within ``tolerance`` queries of the target
+    (curves can be steep: Uncertainty's count jumps where its variance crosses the threshold at many states at
+    once, and a fixed number of steps may stop on either side of the jump). ``bracket`` narrows the method's
+    search range, which saves the evaluations that a recalibration near a known value would spend far from it;
+    it must lie inside the method's range.
+    """
+
+    def __init__(
+        self,
+        method: str,
+        target: float,
+        iterations: int = 10,
+        tolerance: float = 0.0,
+        bracket: tuple[float, float] | None = None,
+    ) -> None:
+        self.method, self.target, self.iterations, self.tolerance = method, target, iterations, tolerance
+        self.low, self.high, self.log_scale = BRACKETS[method]
+        if bracket is not None:
+            check_bracket(method, bracket)
+            self.low, self.high = bracket
+        self.tried: list[tuple[float, float]] = []
+
+    @property
+    def done(self) -> bool:
+        """Whether the search has used its evaluations or found a value within the tolerance."""
+        if len(self.tried) >= self.iterations:
+            return True
+        return bool(self.tried) and abs(self.tried[-1][1] - self.target) <= self.tolerance
+
+    def next_parameter(self) -> float:
+        """The parameter to evaluate next: the middle of the remaining range."""
+        if self.log_scale:
+            return math.sqrt(self.low * self.high)
+        return (self.low + self.high) / 2
+
+    def record(self, parameter: float, queries: float) -> None:
+        """The mean queries per episode simulated at ``parameter``: narrow the range to the target's side."""
+        self.tried.append((parameter, queries))
+        asks_too_much = queries > self.target
+        if asks_too_much == (self.method == "random"):  # Random's count grows with p, the thresholds' falls
+            self.high = parameter
+        else:
+            self.low = parameter
+
+    def result(self) -> CalibrationResult:
+        """The tried parameter nearest the target (the smaller one on a tie)."""
+        best = min(self.tried, key=lambda item: (abs(item[1] - self.target), item[0]))
+        return CalibrationResult(self.method, best[0], best[1], list(self.tried))
+
+
 def bisect_parameter(
     queries_at: Callable[[float], float],
     method: str,
@@ -64,37 +118,46 @@ def bisect_parameter(
     tolerance: float = 0.0,
     bracket: tuple[float, float] | None = None,
 ) -> CalibrationResult:
-    """Bisection on ``queries_at`` (mean queries per episode as a function of the parameter) for ``target``.
+    """Bisection on ``queries_at`` (mean queries per episode as a function of the parameter) for ``target``
+    (:class:`Bisection` says when it stops)."""
+    search = Bisection(method, target, iterations, tolerance, bracket)
+    while not search.done:
+        parameter = search.next_parameter()
+        search.record(parameter, queries_at(parameter))
+    return search.result()
 
-    Stops after ``iterations`` evaluations, or earlier at the first one within ``tolerance`` queries of the
-    target (curves can be steep: Uncertainty's count jumps where its variance crosses the threshold at many
-    states at once, and a fixed number of steps may stop on either side of the jump). ``bracket`` narrows the
-    method's search range, which saves the evaluations that a recalibration near a known value would spend
-    far from it; it must lie inside the method's range.
+
+CalibrationJob = tuple[str, float, float, DrivingSweepConfig, int, float, tuple[float, float] | None]
+"""(method, beta, target queries, simulation, iterations, tolerance, bracket): one condition's calibration."""
+
+
+def calibrate_conditions(jobs: list[CalibrationJob], compute: Compute | None = None) -> list[CalibrationResult]:
+    """Every condition's calibration by simulated participants (the robot's model with the condition's beta; the
+    simulation's teacher answers), in job order.
+
+    The conditions' bisections advance in rounds: each round evaluates the next parameter of every unfinished
+    condition together, as chunked sweep jobs on ``compute``'s engine (:func:`~analysis.sweeps.driving.
+    run_driving_points`), so one condition alone still uses every worker. The results are those of one
+    condition after the other, since every evaluation's drives depend only on their own seeds (a test).
     """
-    low, high, log_scale = BRACKETS[method]
-    if bracket is not None:
-        check_bracket(method, bracket)
-        low, high = bracket
-    increasing = method == "random"
-    tried: list[tuple[float, float]] = []
-
-    def midpoint(a: float, b: float) -> float:
-        return math.sqrt(a * b) if log_scale else (a + b) / 2
-
-    for _ in range(iterations):
-        middle = midpoint(low, high)
-        value = queries_at(middle)
-        tried.append((middle, value))
-        if abs(value - target) <= tolerance:
-            break
-        asks_too_much = value > target
-        if asks_too_much == increasing:
-            high = middle
-        else:
-            low = middle
-    best = min(tried, key=lambda item: (abs(item[1] - target), item[0]))
-    return CalibrationResult(method, best[0], best[1], tried)
+    searches = [Bisection(method, target, n, tol, bracket) for method, _, target, _, n, tol, bracket in jobs]
+    configs = [dataclasses.replace(simulation, beta=beta) for _, beta, _, simulation, *_ in jobs]
+    points: list[dict[float, DrivingPoint]] = [{} for _ in jobs]
+    while pending := [index for index, search in enumerate(searches) if not search.done]:
+        batch = [(configs[i], searches[i].method, searches[i].next_parameter()) for i in pending]
+        evaluated = run_driving_points(batch, compute)
+        for index, point, (_, method, parameter) in zip(pending, evaluated, batch, strict=True):
+            points[index][parameter] = point
+            searches[index].record(parameter, point.point.mean_queries)
+            # each evaluation simulates every participant's block (minutes): say where the search stands
+            queries = point.point.mean_queries
+            print(f"{method}: tried {parameter:.6g} -> {queries:.2f} queries per drive", file=sys.stderr, flush=True)
+    results = []
+    for index, search in enumerate(searches):
+        result = search.result()
+        by_position = queries_by_position(points[index][result.parameter], configs[index].block_size)
+        results.append(dataclasses.replace(result, by_position=by_position))
+    return results
 
 
 def calibrate_condition(
@@ -106,34 +169,9 @@ def calibrate_condition(
     tolerance: float = 0.0,
     bracket: tuple[float, float] | None = None,
 ) -> CalibrationResult:
-    """Calibrate one condition by simulated participants (the robot's model with the condition's beta; the
-    simulation's teacher answers)."""
-    config = dataclasses.replace(simulation, beta=beta)
-    points: dict[float, DrivingPoint] = {}
-
-    def queries_at(parameter: float) -> float:
-        points[parameter] = run_driving_point(config, method, parameter)
-        queries = points[parameter].point.mean_queries
-        # each evaluation simulates every participant's block (minutes): say where the search stands
-        print(f"{method}: tried {parameter:.6g} -> {queries:.2f} queries per drive", file=sys.stderr, flush=True)
-        return queries
-
-    result = bisect_parameter(queries_at, method, target, iterations, tolerance, bracket)
-    by_position = queries_by_position(points[result.parameter], config.block_size)
-    return dataclasses.replace(result, by_position=by_position)
-
-
-CalibrationJob = tuple[str, float, float, DrivingSweepConfig, int, float, tuple[float, float] | None]
-"""(method, beta, target queries, simulation, iterations, tolerance, bracket): one condition's calibration."""
-
-
-def _calibrate_job(job: CalibrationJob) -> CalibrationResult:
-    return calibrate_condition(*job)
-
-
-def calibrate_conditions(jobs: list[CalibrationJob], compute: Compute | None = None) -> list[CalibrationResult]:
-    """Every condition's calibration, conditions in parallel worker processes (0: one per core), in job order."""
-    return run_jobs(_calibrate_job, jobs, compute, desc="calibration")
+    """One condition's calibration in this process (:func:`calibrate_conditions`)."""
+    job = (method, beta, target, simulation, iterations, tolerance, bracket)
+    return calibrate_conditions([job], Compute(workers=1))[0]
 
 
 @dataclass(frozen=True)

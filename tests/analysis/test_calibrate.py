@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -148,3 +149,39 @@ def test_calibrate_command_searches_inside_the_bracket(tmp_path):
     assert tried and all(0.3 < value < 0.5 for value in tried)  # each evaluation reported as it ends
     chosen = {c.id: c.parameter for c in load_protocol(protocol).protocol.conditions}["random"]
     assert 0.3 < chosen < 0.5
+
+
+def test_conditions_calibrated_in_rounds_are_each_conditions_own_bisection(tmp_path):
+    """Every round evaluates all unfinished conditions together on the pool; each condition's search is the one
+    it would be alone: the same values tried, the same choice, the same per-position counts."""
+    from analysis.calibrate import calibrate_conditions, queries_by_position
+    from analysis.sweeps.driving import DrivingSweepConfig, run_driving_point
+    from backend.compute import Compute
+    from tests.devmodel import export_development_network
+
+    model_dir = export_development_network(tmp_path / "dev_model", seed=2)
+    simulation = DrivingSweepConfig(episodes=4, n_hypotheses=8, duration=3, model_dir=model_dir, block_size=2)
+    jobs = [
+        ("random", 10.0, 1.5, simulation, 3, 0.0, None),  # uses all 3 evaluations
+        ("evoi", 5.0, 1.0, simulation, 3, 10.0, (1e-4, 1e-1)),  # done after 1: any count is within 10
+    ]
+    rounds = calibrate_conditions(jobs, Compute(workers=1))
+    assert [len(result.tried) for result in rounds] == [3, 1]
+    for (method, beta, target, config, iterations, tolerance, bracket), result in zip(jobs, rounds, strict=True):
+        alone = dataclasses.replace(config, beta=beta)
+        search = bisect_parameter(
+            lambda p, c=alone, m=method: run_driving_point(c, m, p).point.mean_queries,
+            method,
+            target,
+            iterations,
+            tolerance,
+            bracket,
+        )
+        assert (result.method, result.parameter, result.mean_queries, result.tried) == (
+            search.method,
+            search.parameter,
+            search.mean_queries,
+            search.tried,
+        )
+        point = run_driving_point(alone, method, result.parameter)
+        assert result.by_position == queries_by_position(point, 2)
