@@ -34,7 +34,8 @@ Frames of all 15 sub-steps of a step are captured when ``capture_frames=True`` (
 from __future__ import annotations
 
 import copy
-from contextlib import nullcontext
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -387,6 +388,21 @@ class InterjectHighwayEnv(HighwayEnv):
         for name, value in copy.deepcopy(snapshot.state).items():
             setattr(self, name, value)
 
+    @contextmanager
+    def _rolled_back(self, frames: bool) -> Iterator[None]:
+        """Steps taken inside are undone on leaving: the state, the random generators and the last step's records
+        come back exactly as they were; ``frames`` says whether those steps render."""
+        saved = self.snapshot()
+        records = (self.frames, self.substeps, self.traffic, self.last_features)
+        flags = (self.capture_frames, self.record_traffic)
+        self.capture_frames, self.record_traffic = frames, False
+        try:
+            yield
+        finally:
+            self.capture_frames, self.record_traffic = flags
+            self.restore(saved)
+            self.frames, self.substeps, self.traffic, self.last_features = records
+
     def crash_step(self, action: int, policy_steps: int = 1, then: int = IDLE) -> int | None:
         """The policy step (1-based) in which the ego car crashes if it takes ``action`` and then ``then``, or None
         if it does not within ``policy_steps`` (or the episode ends first); the env is left exactly as it was.
@@ -394,36 +410,24 @@ class InterjectHighwayEnv(HighwayEnv):
         The same rollout as :meth:`preview` without frames, so the safety filter (:mod:`backend.envs.safety`) can
         ask it of every decision cheaply.
         """
-        saved = self.snapshot()
-        records = (self.frames, self.substeps, self.traffic, self.last_features)
-        capture, record = self.capture_frames, self.record_traffic
-        self.capture_frames = self.record_traffic = False
-        try:
+        with self._rolled_back(frames=False):
             for k in range(policy_steps):
                 _, _, terminated, truncated, _ = self.step(action if k == 0 else then)
                 if terminated and self.vehicle.crashed:
                     return k + 1
                 if terminated or truncated:
                     return None
-            return None
-        finally:
-            self.capture_frames, self.record_traffic = capture, record
-            self.restore(saved)
-            self.frames, self.substeps, self.traffic, self.last_features = records
+        return None
 
     def preview(self, action: int, policy_steps: int = 1, then: int = IDLE) -> Preview:
         """Roll ``action`` out (then ``then`` for the remaining policy steps), render it, and come back.
 
         The env's state, random generator and last-step records are exactly as before the call.
         """
-        saved = self.snapshot()
-        records = (self.frames, self.substeps, self.traffic)
-        capture = self.capture_frames
-        self.capture_frames = True
         frames: list[np.ndarray] = []
         substeps: list[SubStep] = []
         reward, crashed = 0.0, False
-        try:
+        with self._rolled_back(frames=True):
             for k in range(policy_steps):
                 _, step_reward, terminated, _, _ = self.step(action if k == 0 else then)
                 frames += self.frames
@@ -432,10 +436,6 @@ class InterjectHighwayEnv(HighwayEnv):
                 crashed = crashed or terminated
                 if terminated:
                     break
-        finally:
-            self.capture_frames = capture
-            self.restore(saved)
-            self.frames, self.substeps, self.traffic = records
         return Preview(action=int(action), frames=frames, substeps=substeps, reward=reward, crashed=crashed)
 
 
