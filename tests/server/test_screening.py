@@ -16,6 +16,8 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
+from analysis.data import load_study
+from analysis.metrics import participant_metrics, study_episodes
 from backend.server.app import create_app
 from backend.server.assignment import order_loads
 from backend.server.db.models import Participant, ParticipantStatus, Study
@@ -230,6 +232,16 @@ def test_a_screened_out_participant_is_stored_with_their_figures_and_frees_their
         assert exported["slow"]["screening_round_trip_ms"] == 450.0
         assert exported["slow"]["screening_throughput_mbit_s"] == 0.4
         assert exported["slow"]["screening_failed"] == "round_trip,throughput"
+
+        # The analysis reads the study as the researcher's report does: the screened-out participant's pending
+        # episode rows are in the data, and in no measure.
+        data = load_study(database_url, "small")
+        participants = data["participants"].set_index("external_id")
+        slow_id, slow_public = participants.loc["slow", "id"], participants.loc["slow", "public_id"]
+        pending = data["episodes"][data["episodes"]["participant_id"] == slow_id]
+        assert len(pending) > 0 and set(pending["status"]) == {"pending"}
+        assert slow_public not in set(study_episodes(data)["participant"])
+        assert slow_public not in set(participant_metrics(data)["participant"])
     finally:
         app.state.interject.db.dispose()
 
