@@ -225,6 +225,7 @@ def test_a_screened_out_participant_is_stored_with_their_figures_and_frees_their
         assert slow["screening_failed"] == "round_trip,throughput"
         detail = client.get("/api/v1/admin/studies/small", headers=admin_headers()).json()
         assert detail["participants"]["screened_out"] == 1 and detail["participants"]["active"] == 1
+        assert [(o["screened_out"], o["active"]) for o in detail["orders"]] == [(1, 1)] + [(0, 0)] * 5
         csv = client.get("/api/v1/admin/studies/small/export/participants?format=csv", headers=admin_headers())
         table = pa_csv.read_csv(io.BytesIO(csv.content))
         exported = dict(zip(table.column("external_id").to_pylist(), table.to_pylist(), strict=True))

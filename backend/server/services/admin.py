@@ -153,6 +153,7 @@ def study_detail(session: Session, study: Study, protocol: Protocol, now: dateti
                 active=per_order[index].get("active", 0),
                 dropped=per_order[index].get("dropped", 0),
                 declined=per_order[index].get("declined", 0),
+                screened_out=per_order[index].get("screened_out", 0),
             )
             for index, order in enumerate(orders)
         ],

@@ -278,8 +278,8 @@ export class Dashboard {
         "orders-heading",
         table(
           "Completions and drop-outs per condition order",
-          ["Order", "Conditions", "Completed", "Active", "Dropped", "Declined"],
-          detail.orders.map((order) => [String(order.order_index + 1), order.conditions.join(" → "), order.completed, order.active, order.dropped, order.declined]),
+          ["Order", "Conditions", "Completed", "Active", "Dropped", "Declined", "Screened out"],
+          detail.orders.map((order) => [String(order.order_index + 1), order.conditions.join(" → "), order.completed, order.active, order.dropped, order.declined, order.screened_out]),
         ),
       ),
       section(

@@ -1031,6 +1031,11 @@ export interface components {
             dropped: number;
             /** Declined */
             declined: number;
+            /**
+             * Screened Out
+             * @description Failed the connection and device check (their slot went to the next person).
+             */
+            screened_out: number;
         };
         /** PageAckCreate */
         PageAckCreate: {
