@@ -295,7 +295,7 @@ class OrderProgressPublic(BaseModel):
     active: int
     dropped: int
     declined: int
-    screened_out: int = Field(description="Failed the connection and device check (their slot went to the next person).")
+    screened_out: int = Field(description="Failed the connection and device check (the slot went to the next person).")
 
 
 class ConditionProgressPublic(BaseModel):

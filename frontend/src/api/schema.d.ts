@@ -1033,7 +1033,7 @@ export interface components {
             declined: number;
             /**
              * Screened Out
-             * @description Failed the connection and device check (their slot went to the next person).
+             * @description Failed the connection and device check (the slot went to the next person).
              */
             screened_out: number;
         };
