@@ -17,6 +17,7 @@ import {
   screeningText,
   timeText,
 } from "./format";
+import { type LinkDraft, emptyLinkDraft, linkFields } from "./links";
 import { ReplayPlayer } from "./player";
 import { LiveWatch } from "./watch";
 
@@ -74,6 +75,8 @@ export class Dashboard {
   private status: HTMLElement = h("p");
   private alert: HTMLElement = h("div");
   private newLinks: Schemas["LinkPublic"][] = [];
+  /** The links form's entries, kept across redraws (the periodic refresh rebuilds the form). */
+  private linkDraft: LinkDraft = emptyLinkDraft();
   /** The open replay or live view; kept across redraws (the same element goes back in). */
   private viewer: ReplayPlayer | LiveWatch | null = null;
   private readonly api: Api;
@@ -448,9 +451,7 @@ export class Dashboard {
   }
 
   private links(slug: string): HTMLElement {
-    const count = h("input", { id: "link-count", name: "count", type: "number", min: 1, max: 500, value: 1, required: true });
-    const note = h("input", { id: "link-note", name: "note", maxlength: 200 });
-    const pilot = h("input", { id: "link-pilot", name: "pilot", type: "checkbox" });
+    const { count, note, pilot } = linkFields(this.linkDraft);
     const form = h(
       "form",
       { class: "links-form", novalidate: true },
@@ -477,6 +478,7 @@ export class Dashboard {
             }),
           );
           this.newLinks = body.links;
+          this.linkDraft = emptyLinkDraft();
           await this.refresh();
         } catch (error) {
           this.showAlert(error instanceof ApiError ? error.detail : "The links could not be created.");
