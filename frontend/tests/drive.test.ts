@@ -510,6 +510,8 @@ describe("liveDriveView", () => {
     last().open();
     last().text(hello());
     view.start();
+    for (const index of [12, 13, 14]) last().binary(frame(FrameKind.live, index, 19)); // the last second's end
+    await flush();
     last().text({
       type: "episode_end",
       reason: "time_up",
@@ -517,8 +519,13 @@ describe("liveDriveView", () => {
       summary: { simulated_s: 20, questions: 3, answered: 3 },
       next_page_id: "block-1-survey",
     });
-    expect(ended).toBe(1);
     expect(document.querySelector(".drive-state")?.textContent).toBe("The drive is over: 3 questions asked.");
+    await flush();
+    expect([drawn.length, ended]).toEqual([0, 0]); // the queued frames play first
+    await vi.advanceTimersByTimeAsync(3 * (1000 / 15));
+    expect(drawn).toHaveLength(3);
+    await vi.advanceTimersByTimeAsync(1000 / 15);
+    expect(ended).toBe(1); // then the page moves on
     last().drop(1000, "episode_end");
     await vi.advanceTimersByTimeAsync(5000);
     expect(sockets).toHaveLength(1);

@@ -135,7 +135,7 @@ export function liveDriveView(context: DriveContext, options: LiveOptions = {}):
         view.setState(
           `The drive is over: ${message.summary.questions} question${message.summary.questions === 1 ? "" : "s"} asked.`,
         );
-        hooks.ended();
+        void view.played().then(() => hooks.ended()); // the last frames still queued play before the page moves on
         return;
     }
   };

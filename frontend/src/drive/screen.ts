@@ -24,6 +24,9 @@ interface Queued {
   tS: number;
 }
 
+/** The longest a drive's end waits for its queued frames to play [ms]: more than the deepest buffer holds. */
+export const PLAY_OUT_LIMIT_MS = 1500;
+
 export class DriveScreen {
   readonly element: HTMLElement;
   private readonly canvas: HTMLCanvasElement;
@@ -137,6 +140,24 @@ export class DriveScreen {
       })
       .catch(() => undefined);
     if (live && this.playout === "arrival") this.showTime(queued.tS);
+  }
+
+  /** Resolves once every live frame that arrived so far has been drawn, or after ``limitMs`` (a background
+   * tab's clock may not tick): the end of a drive waits for it, so the buffer's last frames are seen. */
+  played(limitMs = PLAY_OUT_LIMIT_MS): Promise<void> {
+    const tickMs = 1000 / this.rateHz;
+    return this.drawing.then(
+      () =>
+        new Promise<void>((resolve) => {
+          let waited = 0;
+          const check = (): void => {
+            if (this.buffer.depth === 0 || waited >= limitMs) return resolve();
+            waited += tickMs;
+            window.setTimeout(check, tickMs);
+          };
+          check();
+        }),
+    );
   }
 
   /** Stops the playout clock (the page goes). */
