@@ -162,6 +162,8 @@ RESULTS = Path(__file__).resolve().parents[3] / "analysis" / "results" / "drivin
 #: The paper protocol's EVOI threshold when the sweep ran (calibrated drive by drive; the grid is
 #: c x {1/25, 1/5, 1, 5, 25}); analysis/results/driving/README.md.
 SWEEP_CALIBRATED_C = 0.005233
+#: Drives per point of the committed sweep (issue 21: ten times the first sweep's 50)
+SWEEP_DRIVES = 500
 #: Drives of the calibrated row that CI regenerates (ci_subset): the first ones, which are the same drives
 #: at any number of episodes (each episode's tasks, traffic and answers come from its own index).
 CI_DRIVES = 5
@@ -217,8 +219,11 @@ def test_the_calibrated_evoi_rows_first_drives_regenerate():
 def test_the_committed_sweep_has_evois_frontier_above_both_baselines():
     points = read_points(RESULTS / "sweep.csv")
     assert (RESULTS / "sweep.png").stat().st_size > 0
-    assert {p.episodes for p in points} == {50}
-    ours = [p for p in points if p.method == "evoi"]
+    assert {p.episodes for p in points} == {SWEEP_DRIVES}
+    never = [p for p in points if (p.method, p.param) == NEVER_QUERY]
+    # every method's frontier starts at never asking (EVOI at an infinite cost is that agent; analysis.compare's
+    # curves start there too): EVOI's largest c still asked 2 questions in 500 drives, 0.004 per drive
+    ours = [p for p in points if p.method == "evoi"] + never
     for baseline in ("uncertainty", "random"):
         # no baseline point scores above EVOI's frontier at its number of queries, not even within its SE
         assert dominance_violations(ours, [p for p in points if p.method == baseline], tolerance_se=0.0) == []
@@ -229,7 +234,7 @@ def test_evoi_at_its_calibrated_c_beats_the_never_query_agent():
     (never,) = [r for r in rows if (r["method"], float(r["param"])) == NEVER_QUERY]
     ours = calibrated_evoi_row(rows)
     assert float(ours["mean_score"]) > float(never["mean_score"])
-    assert float(ours["paired_gain"]) > 2 * float(ours["se_paired_gain"])  # on the same 50 drives
+    assert float(ours["paired_gain"]) > 2 * float(ours["se_paired_gain"])  # on the same 500 drives
 
 
 @pytest.mark.expensive
@@ -239,7 +244,8 @@ def test_the_calibrated_evoi_row_regenerates():
     from models.driving.artifact import PRETRAINED_DIR
 
     expected = calibrated_evoi_row(committed_rows())
-    point = run_driving_point(DrivingSweepConfig(model_dir=PRETRAINED_DIR), "evoi", float(expected["param"]))
+    config = DrivingSweepConfig(model_dir=PRETRAINED_DIR, episodes=SWEEP_DRIVES)
+    (point,) = driving.run_driving_points([(config, "evoi", float(expected["param"]))], Compute())  # every core
     assert point.point.mean_queries == pytest.approx(float(expected["mean_queries"]), abs=0.1)
     assert point.point.mean_score == pytest.approx(float(expected["mean_score"]), abs=0.1 * float(expected["se_score"]))
 
