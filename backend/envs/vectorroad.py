@@ -145,7 +145,7 @@ class StraightRoad:
         s = x[:, None] - self.x0[None, :]
         r = y[:, None] - self.y0[None, :]
         odd = (s == 0.0) | ((r == 0.0) & np.signbit(r)) | ~np.isfinite(s) | ~np.isfinite(r)
-        if odd.any():
+        if np.count_nonzero(odd):
             for i, k in zip(*np.nonzero(odd), strict=True):
                 s[i, k], r[i, k] = self.lanes[k].local_coordinates(np.array([x[i], y[i]]))
         return s, r
@@ -308,7 +308,7 @@ class _Traffic:
         if any(v.lane is not lanes[k] for v, k in zip(vehicles, lane, strict=True)):
             return None
         position = np.array([v.position for v in vehicles], dtype=np.float64)
-        if position.shape != (len(vehicles), 2) or not np.isfinite(position).all():
+        if position.shape != (len(vehicles), 2) or np.count_nonzero(~np.isfinite(position)):
             return None
         default_delta = IDMVehicle.DELTA
         scalars = np.array(
@@ -349,7 +349,7 @@ class _Traffic:
 
     def reaches_lane_end(self, rows: Array, road: StraightRoad) -> bool:
         """Whether a vehicle of ``rows`` is past its target lane's end (``follow_road`` would pick a next lane)."""
-        return bool(np.any(self.s[rows, self.target[rows]] > road.length - road.vehicle_length / 2))
+        return bool(np.count_nonzero(self.s[rows, self.target[rows]] > road.length - road.vehicle_length / 2))
 
 
 # -- vector forms of stock helpers --------------------------------------------------------------------------
@@ -359,7 +359,7 @@ def _clip(x: Array, low: float, high: float) -> Array:
     """``np.clip`` of each scalar, with its tie and NaN rules (see :func:`backend.envs.scalarclip.scalar_clip`),
     for ``low <= high`` (every call here): ``x`` itself (not a copy) when no element is outside the bounds."""
     below, above = x < low, x > high
-    if not (below | above).any():
+    if not (np.count_nonzero(below) or np.count_nonzero(above)):
         return x  # a NaN compares false both ways and stays, as in the two np.where below
     low_bounded = np.where(below, low, x)
     return np.where(low_bounded > high, high, low_bounded)
@@ -368,7 +368,7 @@ def _clip(x: Array, low: float, high: float) -> Array:
 def _not_zero(x: Array, eps: float = 1e-2) -> Array:
     """``highway_env.utils.not_zero`` of each element (``x`` itself, not a copy, when every ``|x| > eps``)."""
     large = np.abs(x) > eps
-    if large.all():
+    if np.count_nonzero(large) == large.size:
         return x
     return np.where(large, x, np.where(x >= 0, eps, -eps))
 
@@ -444,7 +444,7 @@ class _Decisions:
         # every acceleration this sub-step needs, in one batch: each vehicle behind its front vehicle on every
         # lane (IDM on the current and target lane; MOBIL's self_a and self_pred_a), then MOBIL's other terms
         mobil = _MobilCandidates(self, deciders)
-        own_ego = np.repeat(np.arange(n), lanes)
+        own_ego = _own_rows(n, lanes)
         accelerations = self.acceleration(
             np.concatenate([own_ego, mobil.egos]),
             np.concatenate([self.front.ravel(), mobil.fronts]),
@@ -541,7 +541,7 @@ class _MobilCandidates:
         # (old_following behind old_preceding), each with the decider's DELTA
         self.egos = np.concatenate([self.new_following, self.new_following, self.old_following, self.old_following])
         self.fronts = np.concatenate([self.new_preceding, egos, egos, self.old_preceding])
-        self.deltas = np.tile(t.delta[egos], 4)
+        self.deltas = t.delta[np.concatenate([egos, egos, egos, egos])]
 
     def choices(self, behind_front: Array, extra: Array) -> Array:
         """The chosen lane of each decider, -1 for none."""
@@ -562,7 +562,8 @@ class _MobilCandidates:
             & ~(new_following_pred_a < -IDMVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED)
             & ~(jerk < IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN)
         )
-        slot = np.concatenate([np.arange(self.deciders.size)] * 2)[self.has]
+        every = np.arange(self.deciders.size)
+        slot = np.concatenate([every, every])[self.has]
         lefts = int(self.has[: self.deciders.size].sum())
         for part in (slice(0, lefts), slice(lefts, m)):  # right is decided after left, and wins
             chosen = accept[part]
@@ -583,39 +584,41 @@ def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
     # lane-major entries k * n + i; when every lane starts at the same x, a vehicle's coordinate is the same on
     # every lane and one column is ranked (ranks within a lane compare as the ranks among all coordinates do;
     # NaNs take the general path)
-    same_on_every_lane = bool((s == s[:, :1]).all())
-    key = np.tile(_ranks(s[:, 0]), lanes) if same_on_every_lane else _ranks(s.T.ravel())
+    same_on_every_lane = not np.count_nonzero(s != s[:, :1])  # a NaN differs from itself: general path
+    key = _ranks(s[:, 0])[query_row] if same_on_every_lane else _ranks(s.T.ravel())
     key += lane_offset
 
-    member_at = np.flatnonzero(members.T.ravel())  # by lane, then list order
+    member_at = members.T.ravel().nonzero()[0]  # by lane, then list order
     m = member_at.size
     if m == 0:
         none = np.full((n, lanes), -1, dtype=np.intp)
         return none, none.copy()
     member_keys = key[member_at]
-    order = np.argsort(member_keys, kind="stable")  # stable: equal keys stay in list order
+    order = member_keys.argsort(kind="stable")  # stable: equal keys stay in list order
     sorted_keys = member_keys[order]
     who = member_at[order] % n
     lane_of = member_at[order] // n
     starts_run = np.empty(m, dtype=bool)
     starts_run[0] = True
     np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=starts_run[1:])
-    run_starts = np.flatnonzero(starts_run)
-    run_ends = np.append(run_starts[1:] - 1, m - 1)
-    run = np.cumsum(starts_run) - 1
+    run_starts = starts_run.nonzero()[0]
+    run_ends = np.empty_like(run_starts)
+    np.subtract(run_starts[1:], 1, out=run_ends[:-1])
+    run_ends[-1] = m - 1
+    run = starts_run.cumsum() - 1
     run_first, run_last = run_starts[run], run_ends[run]
 
-    at = np.searchsorted(sorted_keys, key, side="left")  # first key >= the query: the start of a run
+    at = sorted_keys.searchsorted(key, side="left")  # first key >= the query: the start of a run
     below = np.maximum(at - 1, 0)
     rear = np.where((at > 0) & (lane_of[below] == query_lane), who[run_first[below]], -1)
     here = np.minimum(at, m - 1)
     last = run_last[here]
     front = np.where((at < m) & (lane_of[here] == query_lane), who[last], -1)
     itself = front == query_row
-    if itself.any():
+    if np.count_nonzero(itself):
         same_run = itself & (last > here)  # another vehicle shares the run: the one before, in list order
         front[same_run] = who[last[same_run] - 1]
-        alone = np.flatnonzero(itself & ~same_run)  # the next run on the same lane, if any
+        alone = (itself & ~same_run).nonzero()[0]  # the next run on the same lane, if any
         following = np.minimum(last[alone] + 1, m - 1)
         beyond = (last[alone] + 1 < m) & (lane_of[following] == query_lane[alone])
         front[alone] = np.where(beyond, who[run_last[following]], -1)
@@ -624,7 +627,7 @@ def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
 
 def _ranks(values: Array) -> Array:
     """Each value's rank among the distinct values (equal values, equal ranks), as intp."""
-    by_value = np.argsort(values)
+    by_value = values.argsort()
     ordered = values[by_value]
     distinct = np.empty(values.size, dtype=np.intp)
     distinct[0] = 0
@@ -643,6 +646,14 @@ def _query_layout(n: int, lanes: int) -> tuple[Array, Array, Array]:
     for array in arrays:
         array.flags.writeable = False
     return arrays
+
+
+@functools.lru_cache(maxsize=16)
+def _own_rows(n: int, lanes: int) -> Array:
+    """Row i repeated once per lane (i * lanes + k -> i), read-only: the ego of each (vehicle, lane) entry."""
+    rows = np.repeat(np.arange(n), lanes)
+    rows.flags.writeable = False
+    return rows
 
 
 # -- Road.step for the IDM vehicles -----------------------------------------------------------------------------
@@ -736,7 +747,7 @@ def _closest_lanes(x: Array, y: Array, heading: Array, road: StraightRoad) -> li
     beyond = s - road.length
     before = 0.0 - s
     distance = np.abs(r) + np.where(beyond < 0, 0.0, beyond) + np.where(before < 0, 0.0, before) + 1.0 * angle[:, None]
-    if np.isnan(distance).any():
+    if np.count_nonzero(np.isnan(distance)):
         return None
     return np.argmin(distance, axis=1).tolist()
 
@@ -771,7 +782,7 @@ def checked_pairs(vehicles: list[Vehicle], dt: float) -> list[tuple[int, int]]:
         dtype=np.float64,
     )
     checks = state[:, 7] != 0
-    if not checks.any():
+    if not np.count_nonzero(checks):
         return []
     x, y, heading, speed, length, width, diagonal = state[:, :7].T
     reach = np.maximum(speed, 0.0) * dt
@@ -805,15 +816,15 @@ def _broad_phase(x: Array, y: Array, diagonal: Array, reach: Array, checks: Arra
     arithmetic is monotone in its non-negative inputs, and the window is wider still by far more than the
     rounding of ``x + window``), then ``candidate_pairs``' own test, operand for operand, on those."""
     n = x.size
-    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+    if np.count_nonzero(~np.isfinite(x)) or np.count_nonzero(~np.isfinite(y)):
         return _all_pairs(x, y, diagonal, reach, checks)
     relative_slack, absolute_slack = BROAD_PHASE_SLACK
     widest_diagonal, widest_reach = diagonal.max(), reach.max()
     widest = ((widest_diagonal + widest_diagonal) / 2 + widest_reach) * (1 + relative_slack) + absolute_slack
     window = widest * (1 + 1e-9) + 1e-9
-    order = np.argsort(x, kind="stable")
+    order = x.argsort(kind="stable")
     xs = x[order]
-    counts = np.searchsorted(xs, xs + window, side="right") - np.arange(1, n + 1)  # partners after each, in x
+    counts = xs.searchsorted(xs + window, side="right") - np.arange(1, n + 1)  # partners after each, in x
     total = int(counts.sum())
     if total == 0:
         return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
@@ -825,7 +836,7 @@ def _broad_phase(x: Array, y: Array, diagonal: Array, reach: Array, checks: Arra
     close = (np.abs(x[second] - x[first]) <= bound) & (np.abs(y[second] - y[first]) <= bound)
     close &= checks[first] | checks[second]
     first, second = first[close], second[close]
-    lexicographic = np.argsort(first * n + second)
+    lexicographic = (first * n + second).argsort()
     return first[lexicographic], second[lexicographic]
 
 
