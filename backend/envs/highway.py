@@ -273,6 +273,13 @@ class InterjectHighwayEnv(HighwayEnv):
         info["features"] = self.last_features
         return self._observation(obs), reward, terminated, truncated, info
 
+    def _simulate(self, action: int | None = None) -> None:
+        """highway-env's sub-steps, inside the vector road's :meth:`~backend.envs.vectorroad.VectorRoad.carried_state`:
+        between two of its sub-steps only the road and the ego car's action write a vehicle."""
+        carried = getattr(self.road, "carried_state", None)
+        with nullcontext() if carried is None else carried():
+            super()._simulate(action)
+
     def _as_task(self, value: DrivingTask | np.ndarray) -> DrivingTask:
         """A task given as itself or as its encoding under this env's prior."""
         if isinstance(value, DrivingTask):

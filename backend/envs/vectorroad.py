@@ -31,7 +31,20 @@ How one sub-step is reproduced (``Road.act`` then ``Road.step``):
   rare elements (and non-finite ones) are computed by the stock ``local_coordinates``.
 * **Hand-over.** ``act`` gathers the state and writes the commands; ``step`` of the same sub-step takes both
   from ``act`` as arrays (:class:`_Commands`) instead of reading them back, since nothing moves a vehicle in
-  between.
+  between; the collision checks take the stepped positions, headings and speeds from the same arrays.
+* **Carried state.** Every ``step`` writes every vehicle back, so whatever reads a vehicle after a sub-step
+  (observation, reward, frames, recorded traffic, snapshots, previews and their roll-backs) sees what stock
+  leaves there, with nothing to flush. What is *not* repeated is the reading: inside
+  :meth:`VectorRoad.carried_state`, which :class:`~backend.envs.highway.InterjectHighwayEnv` holds around
+  its ``_simulate`` (the sub-steps of one policy step), the next ``act`` takes the IDM vehicles' state from the
+  arrays the last ``step`` wrote (:class:`_Carry`: positions, headings, speeds, lanes, the targets and timers
+  ``act`` set, crash flags, updated after ``handle_collisions``, the only writer after the write-back) and
+  reads only the self-contained vehicles (the ego car, which its action changes) afresh. The invariant the
+  env guarantees: between two sub-steps of ``_simulate`` nothing but the road and the ego car's action writes
+  a vehicle (highway-env's loop only renders there, and this env's ``_automatic_rendering`` only reads). The
+  carried state is dropped on leaving the context, on any sub-step off the vector path and for any other
+  vehicle list, and a copy of the road (snapshot, pickle) carries nothing, so the first sub-step of every
+  policy step, and every sub-step of a caller that drives the road itself, reads the vehicles.
 * **Random draws.** A sub-step of IDM vehicles draws no random number unless a vehicle reaches the end of its
   lane (``follow_road``); then, as for anything else the vector path does not cover (other vehicle classes,
   routes, several roads, recorded histories, road objects), the whole sub-step takes the scalar path of
@@ -46,6 +59,8 @@ pairs that a broad phase keeps (only pairs with a vehicle that checks collisions
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -164,6 +179,28 @@ class VectorRoad(FastRoad):
         self._split_memo: tuple[tuple[int, ...], tuple[list[int], list[int]] | None] | None = None
         self._split_vehicles: tuple[Vehicle, ...] = ()
         self._commands: _Commands | None = None
+        self._carrying = False
+        self._carry: _Carry | None = None
+
+    def __getstate__(self) -> dict:
+        """A copy (snapshot, pickle) starts outside any :meth:`carried_state` and with nothing handed over."""
+        state = dict(self.__dict__)
+        state.update(_commands=None, _carrying=False, _carry=None)
+        return state
+
+    @contextmanager
+    def carried_state(self) -> Iterator[None]:
+        """Inside, the IDM vehicles' state is carried as arrays from each ``step`` to the next ``act``.
+
+        The caller promises that between this road's sub-steps nothing but the road itself writes an IDM
+        vehicle (the env's ``_simulate``: the ego car's action and readers only); every vehicle is still written
+        back at the end of every ``step``, so readers never depend on it (module docstring)."""
+        outer = self._carrying, self._carry
+        self._carrying, self._carry = True, None
+        try:
+            yield
+        finally:
+            self._carrying, self._carry = outer[0], None
 
     # -- applicability ------------------------------------------------------------------------------------
 
@@ -204,6 +241,7 @@ class VectorRoad(FastRoad):
     def act(self) -> None:
         """Every vehicle's decision, the IDM vehicles' all at once (module docstring)."""
         self._commands = None
+        carry, self._carry = self._carry, None
         split = self._split()
         road = self.straight_road() if split is not None else None
         if split is None or road is None or not split[0]:
@@ -211,10 +249,16 @@ class VectorRoad(FastRoad):
             return
         idm_rows, other_rows = split
         vehicles = self.vehicles
-        if any(vehicles[row].route for row in idm_rows):
-            super().act()
-            return
-        traffic = _Traffic.gather(vehicles, road)
+        assert self._split_memo is not None  # set by _split
+        key = self._split_memo[0]
+        traffic = None
+        if carry is not None and carry.key is key:
+            traffic = _Traffic.carried(carry, vehicles, other_rows, road)
+        else:
+            if any(vehicles[row].route for row in idm_rows):
+                super().act()
+                return
+            traffic = _Traffic.gather(vehicles, road)
         rows = np.array(idm_rows, dtype=np.intp)
         if traffic is None or traffic.reaches_lane_end(rows[~traffic.crashed[rows]], road):
             super().act()
@@ -223,8 +267,7 @@ class VectorRoad(FastRoad):
             vehicles[row].act()
         decisions = _Decisions(traffic, road, rows, vehicles)
         steering, acceleration = decisions.apply()
-        assert self._split_memo is not None  # set by _split
-        self._commands = _Commands.of(self._split_memo[0], traffic, decisions.rows, steering, acceleration)
+        self._commands = _Commands.of(key, traffic, decisions, steering, acceleration)
 
     # -- Road.step ------------------------------------------------------------------------------------------
 
@@ -233,6 +276,7 @@ class VectorRoad(FastRoad):
         split = self._split()
         road = self.straight_road() if split is not None else None
         if split is None or road is None or not split[0]:
+            self._carry = None
             super().step(dt)
             return
         self.clear_coordinate_caches()
@@ -240,12 +284,31 @@ class VectorRoad(FastRoad):
         vehicles = self.vehicles
         commands, self._commands = self._commands, None
         assert self._split_memo is not None  # set by _split
-        state = None if commands is None else commands.state(self._split_memo[0], idm_rows)
+        key = self._split_memo[0]
+        if commands is not None and commands.key is not key:
+            commands = None
+        state = None if commands is None else commands.state_[idm_rows]
         for row in other_rows:
             vehicles[row].step(dt)
-        _step_idm([vehicles[row] for row in idm_rows], road, dt, state)
-        for i, j in checked_pairs(vehicles, dt):
+        stepped = _step_idm([vehicles[row] for row in idm_rows], road, dt, state)
+        if commands is None:
+            self._carry = None
+            pairs = checked_pairs(vehicles, dt)
+        else:
+            carry = commands.after_step(idm_rows, stepped, dt)
+            for row in other_rows:  # their own stock step moved them
+                v = vehicles[row]
+                carry.x[row], carry.y[row] = v.position
+                carry.heading[row], carry.speed[row] = v.heading, v.speed
+            body = commands.traffic.body
+            pairs = _checked_pairs(carry.x, carry.y, carry.heading, carry.speed, body, dt)
+            self._carry = carry if self._carrying and stepped.lanes is not None else None
+        for i, j in pairs:
             vehicles[i].handle_collisions(vehicles[j], dt)
+        carry = self._carry
+        if carry is not None:
+            for i, j in pairs:  # only handle_collisions writes a vehicle after the write-back
+                carry.crashed[i], carry.crashed[j] = vehicles[i].crashed, vehicles[j].crashed
 
 
 # -- state ------------------------------------------------------------------------------------------------------
@@ -262,19 +325,97 @@ class _Commands:
 
     key: tuple[int, ...]
     state_: Array  # (n, 7): x, y, speed, heading, crashed, steering, acceleration; row = position in the list
+    traffic: _Traffic  # what act gathered (or carried)
+    target: Array  # every vehicle's target lane after act
+    timer: Array  # every vehicle's lane-change timer after act
 
     @classmethod
-    def of(cls, key: tuple[int, ...], traffic: _Traffic, rows: Array, steering: Array, acceleration: Array):
+    def of(cls, key: tuple[int, ...], traffic: _Traffic, decisions: _Decisions, steering: Array, acceleration: Array):
+        rows = decisions.rows
         n = traffic.speed.size
         state = np.zeros((n, 7), dtype=np.float64)
         state[:, 0], state[:, 1] = traffic.x, traffic.y
         state[:, 2], state[:, 3], state[:, 4] = traffic.speed, traffic.heading, traffic.crashed
         state[rows, 5], state[rows, 6] = steering, acceleration  # crashed vehicles' commands are overridden
-        return cls(key, state)
+        return cls(key, state, traffic, decisions.targets, decisions.timers)
 
-    def state(self, key: tuple[int, ...], rows: list[int]) -> Array | None:
-        """The (len(rows), 7) state of ``_step_idm`` for the IDM rows, or None when ``key`` is not this act's."""
-        return self.state_[rows] if key is self.key else None
+    def after_step(self, idm_rows: list[int], stepped: _Stepped, dt: float) -> _Carry:
+        """The state ``_step_idm`` just wrote into the IDM vehicles, as arrays over every row (the other rows
+        hold what ``act`` saw: the caller reads them afresh)."""
+        t = self.traffic
+        x, y, heading, speed = t.x.copy(), t.y.copy(), t.heading.copy(), t.speed.copy()
+        lane, crashed, timer = t.lane.copy(), t.crashed.copy(), self.timer.copy()
+        x[idm_rows], y[idm_rows], heading[idm_rows], speed[idm_rows] = (
+            stepped.x,
+            stepped.y,
+            stepped.heading,
+            stepped.speed,
+        )
+        crashed[idm_rows] = stepped.crashed
+        timer[idm_rows] += dt
+        if stepped.lanes is not None:
+            lane[idm_rows] = stepped.lanes
+        return _Carry(self.key, x, y, heading, speed, lane, self.target, t.target_speed, t.delta, timer, crashed, t)
+
+
+@dataclass(frozen=True)
+class _Carry:
+    """Every vehicle's state after a ``step`` inside :meth:`VectorRoad.carried_state`, for the next ``act``: the
+    IDM rows are the values just written into those vehicles, the other rows are read again by that ``act``."""
+
+    key: tuple[int, ...]
+    x: Array
+    y: Array
+    heading: Array
+    speed: Array
+    lane: Array
+    target: Array
+    target_speed: Array
+    delta: Array
+    timer: Array
+    crashed: Array
+    traffic: _Traffic  # the act's, for what no sub-step changes (enable_lane_change, the collision body)
+
+
+#: per vehicle, what ``act`` reads beyond the position, in this order (getattr defaults for non-IDM vehicles)
+_SCALARS = ("heading", "speed", "target_speed", "DELTA", "timer", "crashed", "enable_lane_change")
+
+
+def _read_rows(vehicles: list[Vehicle], road: StraightRoad) -> tuple[Array, Array, Array, Array] | None:
+    """(lane, target lane, position (m, 2), scalars (m, 11)) of ``vehicles``: the :data:`_SCALARS`, then
+    LENGTH, WIDTH, diagonal and check_collisions; None when a vehicle is not on one of the road's lanes."""
+    lane_of, lanes = road.lane_of, road.lanes
+    try:
+        lane = [lane_of[v.lane_index] for v in vehicles]
+        target = [lane_of[v.target_lane_index] for v in vehicles]
+    except (KeyError, TypeError, AttributeError):
+        return None
+    if any(v.lane is not lanes[k] for v, k in zip(vehicles, lane, strict=True)):
+        return None
+    position = np.array([v.position for v in vehicles], dtype=np.float64)
+    if position.shape != (len(vehicles), 2):
+        return None
+    default_delta = IDMVehicle.DELTA
+    scalars = np.array(
+        [
+            (
+                v.heading,
+                v.speed,
+                getattr(v, "target_speed", 0),
+                getattr(v, "DELTA", default_delta),
+                getattr(v, "timer", 0.0),
+                v.crashed,
+                getattr(v, "enable_lane_change", False),
+                v.LENGTH,
+                v.WIDTH,
+                v.diagonal,
+                v.check_collisions,
+            )
+            for v in vehicles
+        ],
+        dtype=np.float64,
+    )
+    return np.array(lane, dtype=np.intp), np.array(target, dtype=np.intp), position, scalars
 
 
 @dataclass
@@ -292,6 +433,7 @@ class _Traffic:
     timer: Array
     crashed: Array
     lane_change: Array  # enable_lane_change
+    body: Array  # (n, 4): LENGTH, WIDTH, diagonal, check_collisions (the collision checks' inputs)
     s: Array  # (n, K) longitudinal coordinate on every lane
     r: Array  # (n, K) lateral coordinate on every lane
     cos: Array
@@ -299,48 +441,67 @@ class _Traffic:
 
     @classmethod
     def gather(cls, vehicles: list[Vehicle], road: StraightRoad) -> _Traffic | None:
-        lane_of, lanes = road.lane_of, road.lanes
-        try:
-            lane = [lane_of[v.lane_index] for v in vehicles]
-            target = [lane_of[v.target_lane_index] for v in vehicles]
-        except (KeyError, TypeError, AttributeError):
+        """Read from the vehicles."""
+        read = _read_rows(vehicles, road)
+        if read is None:
             return None
-        if any(v.lane is not lanes[k] for v, k in zip(vehicles, lane, strict=True)):
-            return None
-        position = np.array([v.position for v in vehicles], dtype=np.float64)
-        if position.shape != (len(vehicles), 2) or np.count_nonzero(~np.isfinite(position)):
-            return None
-        default_delta = IDMVehicle.DELTA
-        scalars = np.array(
-            [
-                (
-                    v.heading,
-                    v.speed,
-                    getattr(v, "target_speed", 0),
-                    getattr(v, "DELTA", default_delta),
-                    getattr(v, "timer", 0.0),
-                    v.crashed,
-                    getattr(v, "enable_lane_change", False),
-                )
-                for v in vehicles
-            ],
-            dtype=np.float64,
+        lane, target, position, scalars = read
+        return cls._of(
+            position[:, 0].copy(),
+            position[:, 1].copy(),
+            scalars[:, 0].copy(),
+            scalars[:, 1].copy(),
+            lane,
+            target,
+            scalars[:, 2].copy(),
+            scalars[:, 3].copy(),
+            scalars[:, 4].copy(),
+            scalars[:, 5] != 0,
+            scalars[:, 6] != 0,
+            scalars[:, 7:].copy(),
+            road,
         )
-        heading = scalars[:, 0].copy()
-        x, y = position[:, 0].copy(), position[:, 1].copy()
+
+    @classmethod
+    def carried(cls, carry: _Carry, vehicles: list[Vehicle], other_rows: list[int], road: StraightRoad):
+        """The carried state, with the ``other_rows`` (the self-contained vehicles) read afresh."""
+        x, y, heading, speed = carry.x, carry.y, carry.heading, carry.speed
+        lane, target, target_speed, delta = carry.lane, carry.target.copy(), carry.target_speed, carry.delta
+        timer, crashed, before = carry.timer, carry.crashed, carry.traffic
+        lane_change, body = before.lane_change, before.body
+        if other_rows:
+            read = _read_rows([vehicles[row] for row in other_rows], road)
+            if read is None:
+                return None
+            lane[other_rows], target[other_rows], position, scalars = read
+            x[other_rows], y[other_rows] = position[:, 0], position[:, 1]
+            heading[other_rows], speed[other_rows] = scalars[:, 0], scalars[:, 1]
+            target_speed, delta = target_speed.copy(), delta.copy()
+            target_speed[other_rows], delta[other_rows], timer[other_rows] = scalars[:, 2], scalars[:, 3], scalars[:, 4]
+            crashed[other_rows] = scalars[:, 5] != 0
+            lane_change, body = lane_change.copy(), body.copy()
+            lane_change[other_rows] = scalars[:, 6] != 0
+            body[other_rows] = scalars[:, 7:]
+        return cls._of(x, y, heading, speed, lane, target, target_speed, delta, timer, crashed, lane_change, body, road)
+
+    @classmethod
+    def _of(cls, x, y, heading, speed, lane, target, target_speed, delta, timer, crashed, lane_change, body, road):
+        if np.count_nonzero(~np.isfinite(x)) or np.count_nonzero(~np.isfinite(y)):
+            return None
         s, r = road.coordinates(x, y)
         return cls(
             x=x,
             y=y,
             heading=heading,
-            speed=scalars[:, 1].copy(),
-            lane=np.array(lane, dtype=np.intp),
-            target=np.array(target, dtype=np.intp),
-            target_speed=scalars[:, 2].copy(),
-            delta=scalars[:, 3].copy(),
-            timer=scalars[:, 4].copy(),
-            crashed=scalars[:, 5] != 0,
-            lane_change=scalars[:, 6] != 0,
+            speed=speed,
+            lane=lane,
+            target=target,
+            target_speed=target_speed,
+            delta=delta,
+            timer=timer,
+            crashed=crashed,
+            lane_change=lane_change,
+            body=body,
             s=s,
             r=r,
             cos=exactmath.cos(heading),
@@ -458,6 +619,8 @@ class _Decisions:
         lanes_now = lane.tolist()
         vehicles, indices = self.vehicles, self.road.indices
         choice_of = dict(zip(deciders.tolist(), choice.tolist(), strict=True))
+        self.timers = t.timer.copy()
+        self.timers[deciders] = 0.0  # change_lane_policy restarts the timer of every decider
         for row in changers.tolist():
             if lanes_now[row] != live[row]:
                 goal = live[row]
@@ -470,7 +633,8 @@ class _Decisions:
                 if chosen >= 0:
                     live[row] = chosen
                     vehicles[row].target_lane_index = indices[chosen]
-        final = np.array(live, dtype=np.intp)[rows]
+        self.targets = np.array(live, dtype=np.intp)
+        final = self.targets[rows]
         steering = self.steering(rows, final)
         own = lane[rows]
         current, on_target = behind_front[rows, own], behind_front[rows, final]
@@ -678,11 +842,23 @@ def _vehicle_state(vehicles: list[Vehicle]) -> Array:
     )
 
 
-def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Array | None = None) -> None:
+@dataclass(frozen=True)
+class _Stepped:
+    """What :func:`_step_idm` wrote into its vehicles, in their order."""
+
+    x: Array
+    y: Array
+    heading: Array
+    speed: Array
+    crashed: Array
+    lanes: list[int] | None  # each vehicle's lane number, None when ``on_state_update`` chose them
+
+
+def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Array | None = None) -> _Stepped:
     """``IDMVehicle.step(dt)`` of every vehicle: clip the command, bicycle model, closest lane (stock order).
 
     ``state`` is the vehicles' (x, y, speed, heading, crashed, steering, acceleration) when the caller has it
-    (:class:`_Commands`); otherwise it is read from the vehicles."""
+    (:class:`_Commands`); otherwise it is read from the vehicles. Returns what it wrote."""
     if state is None:
         state = _vehicle_state(vehicles)
     x, y, speed, heading, crashed, steering, command = state.T
@@ -737,6 +913,8 @@ def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Arr
     for row, _ in impacts:
         vehicles[row].crashed = True
         vehicles[row].impact = None
+        crashed[row] = True
+    return _Stepped(new_x, new_y, new_heading, new_speed, crashed, found)
 
 
 def _closest_lanes(x: Array, y: Array, heading: Array, road: StraightRoad) -> list[int] | None:
@@ -770,8 +948,7 @@ def checked_pairs(vehicles: list[Vehicle], dt: float) -> list[tuple[int, int]]:
     changes nothing). Cars side by side on adjacent lanes are such pairs. One gather of every vehicle, one pass
     over all pairs: no per-pair Python.
     """
-    n = len(vehicles)
-    if n < 2:
+    if len(vehicles) < 2:
         return []
     state = np.array(
         [
@@ -781,10 +958,19 @@ def checked_pairs(vehicles: list[Vehicle], dt: float) -> list[tuple[int, int]]:
         ],
         dtype=np.float64,
     )
-    checks = state[:, 7] != 0
+    x, y, heading, speed = state[:, :4].T
+    return _checked_pairs(x, y, heading, speed, state[:, 4:], dt)
+
+
+def _checked_pairs(x: Array, y: Array, heading: Array, speed: Array, body: Array, dt: float) -> list[tuple[int, int]]:
+    """:func:`checked_pairs` of the vehicles with these positions, headings, speeds and (n, 4) bodies (LENGTH,
+    WIDTH, diagonal, check_collisions), as the vehicles hold them."""
+    if x.size < 2:
+        return []
+    checks = body[:, 3] != 0
     if not np.count_nonzero(checks):
         return []
-    x, y, heading, speed, length, width, diagonal = state[:, :7].T
+    length, width, diagonal = body[:, 0], body[:, 1], body[:, 2]
     reach = np.maximum(speed, 0.0) * dt
     first, second = _broad_phase(x, y, diagonal, reach, checks)
     if first.size == 0:

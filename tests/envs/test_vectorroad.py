@@ -3,6 +3,8 @@ coordinates, the scalar fall-backs, and whichever form each exact-math kernel ta
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from highway_env import utils
@@ -15,7 +17,16 @@ from hypothesis import strategies as st
 from backend.envs import exactmath
 from backend.envs.fastroad import FastRoad
 from backend.envs.highway import InterjectHighwayEnv, traffic_state
-from backend.envs.vectorroad import StraightRoad, VectorRoad, _all_pairs, _broad_phase, _clip, _neighbours, _not_zero
+from backend.envs.vectorroad import (
+    StraightRoad,
+    VectorRoad,
+    _all_pairs,
+    _broad_phase,
+    _clip,
+    _neighbours,
+    _not_zero,
+    _Traffic,
+)
 from tests.envs.equivalence import ALL_SEEDS, CI_SEEDS, assert_episodes_equal, decision_state
 
 DEFAULT_SEEDS = (0, 1)
@@ -46,6 +57,57 @@ def test_the_paper_env_takes_the_vector_path_at_every_sub_step(monkeypatch: pyte
     for action in (1, 0, 3, 2, 4, 1):
         env.step(action)
     assert fallbacks == []
+
+
+def test_a_policy_step_reads_the_vehicles_once_and_carries_them_between_its_sub_steps(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    reads: list[int] = []
+    gather = _Traffic.gather.__func__
+
+    def counted(cls, vehicles, road):
+        reads.append(len(vehicles))
+        return gather(cls, vehicles, road)
+
+    monkeypatch.setattr(_Traffic, "gather", classmethod(counted))
+    env = InterjectHighwayEnv(fast=True)
+    env.reset(seed=3)
+    for action in (1, 0, 3, 2, 4, 1):
+        env.step(action)
+    assert len(reads) == 6  # the first sub-step of each policy step; the other 14 take the carried arrays
+    assert env.road._carrying is False and env.road._carry is None
+
+
+def test_a_vehicle_changed_between_policy_steps_is_read_again() -> None:
+    # Outside a policy step anyone may write a vehicle (here: speed, heading and target lane of several cars);
+    # the next policy step must start from the vehicles, not from arrays carried over from the last one.
+    stock, vector = InterjectHighwayEnv(fast=False), InterjectHighwayEnv(fast=True)
+    for env in (stock, vector):
+        env.reset(seed=4)
+    for step, action in enumerate([1, 1, 0, 2, 1, 1, 3, 1]):
+        for env in (stock, vector):
+            if step % 2 == 1:
+                network = env.road.network
+                for k, v in enumerate(env.road.vehicles[1:6]):
+                    v.speed += 1.5 * (k - 2)
+                    v.heading += 0.01
+                    v.target_lane_index = network.get_closest_lane_index(v.position + np.array([0.0, 4.0]), 0.0)
+            env.step(action)
+        assert np.array_equal(traffic_state(stock.road), traffic_state(vector.road)), step
+        assert decision_state(stock.road) == decision_state(vector.road), step
+
+
+def test_a_copy_of_the_road_carries_nothing_over() -> None:
+    env = InterjectHighwayEnv(fast=True)
+    env.reset(seed=1)
+    road = env.road
+    with road.carried_state():
+        road.act()
+        road.step(1 / 15)
+        assert road._carry is not None
+        copied = copy.deepcopy(road)
+    assert road._carry is None and not road._carrying
+    assert copied._carry is None and copied._commands is None and not copied._carrying
 
 
 @pytest.mark.parametrize("mode", ["math", "scalar"])
