@@ -44,7 +44,10 @@ How one sub-step is reproduced (``Road.act`` then ``Road.step``):
   a vehicle (highway-env's loop only renders there, and this env's ``_automatic_rendering`` only reads). The
   carried state is dropped on leaving the context, on any sub-step off the vector path and for any other
   vehicle list, and a copy of the road (snapshot, pickle) carries nothing, so the first sub-step of every
-  policy step, and every sub-step of a caller that drives the road itself, reads the vehicles.
+  policy step, and every sub-step of a caller that drives the road itself, reads the vehicles. In the same
+  context ``act`` leaves the acting vehicles' new action dicts to the ``step`` that always follows it there
+  (which writes each a new dict holding the clipped command, as stock's ``act`` makes one and its ``step``
+  clips it in place); a caller outside the context gets them from ``act`` itself.
 * **Random draws.** A sub-step of IDM vehicles draws no random number unless a vehicle reaches the end of its
   lane (``follow_road``); then, as for anything else the vector path does not cover (other vehicle classes,
   routes, several roads, recorded histories, road objects), the whole sub-step takes the scalar path of
@@ -178,6 +181,7 @@ class VectorRoad(FastRoad):
         self._layout: tuple[RoadNetwork, StraightRoad | None] | None = None
         self._split_memo: tuple[tuple[int, ...], tuple[list[int], list[int]] | None] | None = None
         self._split_vehicles: tuple[Vehicle, ...] = ()
+        self._split_arrays: tuple[Array, Array] = (np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp))
         self._commands: _Commands | None = None
         self._carrying = False
         self._carry: _Carry | None = None
@@ -234,6 +238,7 @@ class VectorRoad(FastRoad):
                 break
         self._split_memo = (key, split)
         self._split_vehicles = tuple(self.vehicles)
+        self._split_arrays = (np.array(idm, dtype=np.intp), np.array(other, dtype=np.intp))
         return split
 
     # -- Road.act -------------------------------------------------------------------------------------------
@@ -253,21 +258,21 @@ class VectorRoad(FastRoad):
         key = self._split_memo[0]
         traffic = None
         if carry is not None and carry.key is key:
-            traffic = _Traffic.carried(carry, vehicles, other_rows, road)
+            traffic = _Traffic.carried(carry, vehicles, other_rows, self._split_arrays[1], road)
         else:
             if any(vehicles[row].route for row in idm_rows):
                 super().act()
                 return
             traffic = _Traffic.gather(vehicles, road)
-        rows = np.array(idm_rows, dtype=np.intp)
+        rows = self._split_arrays[0]
         if traffic is None or traffic.reaches_lane_end(rows[~traffic.crashed[rows]], road):
             super().act()
             return
         for row in other_rows:
             vehicles[row].act()
         decisions = _Decisions(traffic, road, rows, vehicles)
-        steering, acceleration = decisions.apply()
-        self._commands = _Commands.of(key, traffic, decisions, steering, acceleration)
+        steering, acceleration = decisions.apply(write=not self._carrying)
+        self._commands = _Commands.of(key, traffic, decisions, steering, acceleration, self._carrying)
 
     # -- Road.step ------------------------------------------------------------------------------------------
 
@@ -287,15 +292,17 @@ class VectorRoad(FastRoad):
         key = self._split_memo[0]
         if commands is not None and commands.key is not key:
             commands = None
-        state = None if commands is None else commands.state_[idm_rows]
+        idm = self._split_arrays[0]
+        state = None if commands is None else commands.state_[idm]
+        fresh = None if commands is None or commands.unwritten is None else commands.unwritten[idm].tolist()
         for row in other_rows:
             vehicles[row].step(dt)
-        stepped = _step_idm([vehicles[row] for row in idm_rows], road, dt, state)
+        stepped = _step_idm([vehicles[row] for row in idm_rows], road, dt, state, fresh)
         if commands is None:
             self._carry = None
             pairs = checked_pairs(vehicles, dt)
         else:
-            carry = commands.after_step(idm_rows, stepped, dt)
+            carry = commands.after_step(idm, stepped, dt)
             for row in other_rows:  # their own stock step moved them
                 v = vehicles[row]
                 carry.x[row], carry.y[row] = v.position
@@ -328,18 +335,31 @@ class _Commands:
     traffic: _Traffic  # what act gathered (or carried)
     target: Array  # every vehicle's target lane after act
     timer: Array  # every vehicle's lane-change timer after act
+    unwritten: Array | None  # the acting rows, when act left their new action dicts for step to write
 
     @classmethod
-    def of(cls, key: tuple[int, ...], traffic: _Traffic, decisions: _Decisions, steering: Array, acceleration: Array):
+    def of(
+        cls,
+        key: tuple[int, ...],
+        traffic: _Traffic,
+        decisions: _Decisions,
+        steering: Array,
+        acceleration: Array,
+        deferred: bool,
+    ) -> _Commands:
         rows = decisions.rows
         n = traffic.speed.size
         state = np.zeros((n, 7), dtype=np.float64)
         state[:, 0], state[:, 1] = traffic.x, traffic.y
         state[:, 2], state[:, 3], state[:, 4] = traffic.speed, traffic.heading, traffic.crashed
         state[rows, 5], state[rows, 6] = steering, acceleration  # crashed vehicles' commands are overridden
-        return cls(key, state, traffic, decisions.targets, decisions.timers)
+        unwritten = None
+        if deferred:
+            unwritten = np.zeros(n, dtype=bool)
+            unwritten[rows] = True
+        return cls(key, state, traffic, decisions.targets, decisions.timers, unwritten)
 
-    def after_step(self, idm_rows: list[int], stepped: _Stepped, dt: float) -> _Carry:
+    def after_step(self, idm_rows: Array, stepped: _Stepped, dt: float) -> _Carry:
         """The state ``_step_idm`` just wrote into the IDM vehicles, as arrays over every row (the other rows
         hold what ``act`` saw: the caller reads them afresh)."""
         t = self.traffic
@@ -377,13 +397,10 @@ class _Carry:
     traffic: _Traffic  # the act's, for what no sub-step changes (enable_lane_change, the collision body)
 
 
-#: per vehicle, what ``act`` reads beyond the position, in this order (getattr defaults for non-IDM vehicles)
-_SCALARS = ("heading", "speed", "target_speed", "DELTA", "timer", "crashed", "enable_lane_change")
-
-
 def _read_rows(vehicles: list[Vehicle], road: StraightRoad) -> tuple[Array, Array, Array, Array] | None:
-    """(lane, target lane, position (m, 2), scalars (m, 11)) of ``vehicles``: the :data:`_SCALARS`, then
-    LENGTH, WIDTH, diagonal and check_collisions; None when a vehicle is not on one of the road's lanes."""
+    """(lane, target lane, position (m, 2), scalars (m, 11)) of ``vehicles``; the scalars are heading, speed,
+    target speed, DELTA, timer, crashed, enable_lane_change (the defaults of a vehicle without them), LENGTH,
+    WIDTH, diagonal and check_collisions. None when a vehicle is not on one of the road's lanes."""
     lane_of, lanes = road.lane_of, road.lanes
     try:
         lane = [lane_of[v.lane_index] for v in vehicles]
@@ -463,14 +480,15 @@ class _Traffic:
         )
 
     @classmethod
-    def carried(cls, carry: _Carry, vehicles: list[Vehicle], other_rows: list[int], road: StraightRoad):
-        """The carried state, with the ``other_rows`` (the self-contained vehicles) read afresh."""
+    def carried(cls, carry: _Carry, vehicles: list[Vehicle], others: list[int], other_rows: Array, road: StraightRoad):
+        """The carried state, with the ``other_rows`` (the self-contained vehicles, ``others`` as a list) read
+        afresh."""
         x, y, heading, speed = carry.x, carry.y, carry.heading, carry.speed
         lane, target, target_speed, delta = carry.lane, carry.target.copy(), carry.target_speed, carry.delta
         timer, crashed, before = carry.timer, carry.crashed, carry.traffic
         lane_change, body = before.lane_change, before.body
-        if other_rows:
-            read = _read_rows([vehicles[row] for row in other_rows], road)
+        if others:
+            read = _read_rows([vehicles[row] for row in others], road)
             if read is None:
                 return None
             lane[other_rows], target[other_rows], position, scalars = read
@@ -593,9 +611,10 @@ class _Decisions:
 
     # decisions -----------------------------------------------------------------------------------------------
 
-    def apply(self) -> tuple[Array, Array]:
+    def apply(self, write: bool = True) -> tuple[Array, Array]:
         """Lane decisions in list order, then each acting vehicle's command (``IDMVehicle.act``): returns the
-        steering and acceleration commands of the acting rows (``self.rows``), as written to the vehicles."""
+        steering and acceleration commands of the acting rows (``self.rows``), as written to the vehicles
+        (``write``) or left for the ``step`` that follows to write (:class:`_Commands`)."""
         t, rows, n, lanes = self.t, self.rows, self.n, len(self.road.lanes)
         lane, target = t.lane, t.target
         changers = rows[t.lane_change[rows]]
@@ -641,8 +660,9 @@ class _Decisions:
         # min(current, on_target) during a lane change, then the clip
         acceleration = np.where((own != final) & (on_target < current), on_target, current)
         acceleration = _clip(acceleration, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX)
-        for row, steer, accelerate in zip(rows.tolist(), list(steering), list(acceleration), strict=True):
-            vehicles[row].action = {"steering": steer, "acceleration": accelerate}
+        if write:
+            for row, steer, accelerate in zip(rows.tolist(), list(steering), list(acceleration), strict=True):
+                vehicles[row].action = {"steering": steer, "acceleration": accelerate}
         return steering, acceleration
 
     def abort_candidates(self, ongoing: Array) -> dict[int, list[int]]:
@@ -652,7 +672,7 @@ class _Decisions:
             return {}
         t, n = self.t, self.n
         ego = np.repeat(ongoing, n)
-        other = np.tile(np.arange(n), ongoing.size)
+        other = np.arange(n * ongoing.size) % n
         lane = t.lane[ego]
         distance = t.s[other, lane] - t.s[ego, lane]
         gap = self.desired_gap(ego, other)
@@ -854,11 +874,19 @@ class _Stepped:
     lanes: list[int] | None  # each vehicle's lane number, None when ``on_state_update`` chose them
 
 
-def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Array | None = None) -> _Stepped:
+def _step_idm(
+    vehicles: list[Vehicle],
+    road: StraightRoad,
+    dt: float,
+    state: Array | None = None,
+    fresh: list[bool] | None = None,
+) -> _Stepped:
     """``IDMVehicle.step(dt)`` of every vehicle: clip the command, bicycle model, closest lane (stock order).
 
     ``state`` is the vehicles' (x, y, speed, heading, crashed, steering, acceleration) when the caller has it
-    (:class:`_Commands`); otherwise it is read from the vehicles. Returns what it wrote."""
+    (:class:`_Commands`); otherwise it is read from the vehicles. ``fresh`` marks the vehicles whose ``act``
+    left its new action dict unwritten: they get a new dict (as stock's ``act`` makes one, which its ``step``
+    then clips in place); the others' dicts are clipped in place. Returns what it wrote."""
     if state is None:
         state = _vehicle_state(vehicles)
     x, y, speed, heading, crashed, steering, command = state.T
@@ -886,7 +914,7 @@ def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Arr
     found = _closest_lanes(new_x, new_y, new_heading, road)
     closest: list[int | None] = [None] * len(vehicles) if found is None else list(found)
     indices, lanes = road.indices, road.lanes
-    for v, steer, accelerate, px, py, h, sp, k in zip(
+    for v, steer, accelerate, px, py, h, sp, k, new in zip(
         vehicles,
         steering.tolist(),
         command.tolist(),
@@ -895,11 +923,16 @@ def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Arr
         list(new_heading),
         new_speed.tolist(),
         closest,
+        [False] * len(vehicles) if fresh is None else fresh,
         strict=True,
     ):
         v.timer += dt
-        v.action["steering"] = steer
-        v.action["acceleration"] = accelerate
+        if new:
+            v.action = {"steering": steer, "acceleration": accelerate}
+        else:
+            action = v.action
+            action["steering"] = steer
+            action["acceleration"] = accelerate
         position = v.position
         position[0] = px
         position[1] = py
@@ -927,7 +960,7 @@ def _closest_lanes(x: Array, y: Array, heading: Array, road: StraightRoad) -> li
     distance = np.abs(r) + np.where(beyond < 0, 0.0, beyond) + np.where(before < 0, 0.0, before) + 1.0 * angle[:, None]
     if np.count_nonzero(np.isnan(distance)):
         return None
-    return np.argmin(distance, axis=1).tolist()
+    return distance.argmin(axis=1).tolist()
 
 
 # -- collisions ---------------------------------------------------------------------------------------------
