@@ -182,6 +182,7 @@ class VectorRoad(FastRoad):
         self._split_memo: tuple[tuple[int, ...], tuple[list[int], list[int]] | None] | None = None
         self._split_vehicles: tuple[Vehicle, ...] = ()
         self._split_arrays: tuple[Array, Array] = (np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp))
+        self._split_idm_vehicles: list[Vehicle] = []
         self._commands: _Commands | None = None
         self._carrying = False
         self._carry: _Carry | None = None
@@ -239,6 +240,7 @@ class VectorRoad(FastRoad):
         self._split_memo = (key, split)
         self._split_vehicles = tuple(self.vehicles)
         self._split_arrays = (np.array(idm, dtype=np.intp), np.array(other, dtype=np.intp))
+        self._split_idm_vehicles = [self.vehicles[row] for row in idm] if split is not None else []
         return split
 
     # -- Road.act -------------------------------------------------------------------------------------------
@@ -264,13 +266,17 @@ class VectorRoad(FastRoad):
                 super().act()
                 return
             traffic = _Traffic.gather(vehicles, road)
+        if traffic is None:
+            super().act()
+            return
         rows = self._split_arrays[0]
-        if traffic is None or traffic.reaches_lane_end(rows[~traffic.crashed[rows]], road):
+        acting = rows[~traffic.crashed[rows]]
+        if traffic.reaches_lane_end(acting, road):
             super().act()
             return
         for row in other_rows:
             vehicles[row].act()
-        decisions = _Decisions(traffic, road, rows, vehicles)
+        decisions = _Decisions(traffic, road, acting, vehicles)
         steering, acceleration = decisions.apply(write=not self._carrying)
         self._commands = _Commands.of(key, traffic, decisions, steering, acceleration, self._carrying)
 
@@ -285,7 +291,7 @@ class VectorRoad(FastRoad):
             super().step(dt)
             return
         self.clear_coordinate_caches()
-        idm_rows, other_rows = split
+        other_rows = split[1]
         vehicles = self.vehicles
         commands, self._commands = self._commands, None
         assert self._split_memo is not None  # set by _split
@@ -297,7 +303,7 @@ class VectorRoad(FastRoad):
         fresh = None if commands is None or commands.unwritten is None else commands.unwritten[idm].tolist()
         for row in other_rows:
             vehicles[row].step(dt)
-        stepped = _step_idm([vehicles[row] for row in idm_rows], road, dt, state, fresh)
+        stepped = _step_idm(self._split_idm_vehicles, road, dt, state, fresh)
         if commands is None:
             self._carry = None
             pairs = checked_pairs(vehicles, dt)
@@ -555,7 +561,15 @@ def _not_zero(x: Array, eps: float = 1e-2) -> Array:
 def _wrap_to_pi(x: Array) -> Array:
     """``highway_env.utils.wrap_to_pi`` of each element."""
     shifted = x + np.pi
-    return exactmath.remainder(shifted, np.full(shifted.shape, 2 * np.pi)) - np.pi
+    return exactmath.remainder(shifted, _two_pi(shifted.shape)) - np.pi
+
+
+@functools.lru_cache(maxsize=16)
+def _two_pi(shape: tuple[int, ...]) -> Array:
+    """An array of ``2 * np.pi`` (read-only; memoised, the shapes rarely change)."""
+    array = np.full(shape, 2 * np.pi)
+    array.flags.writeable = False
+    return array
 
 
 # -- Road.act for the IDM vehicles ----------------------------------------------------------------------------
@@ -564,11 +578,11 @@ def _wrap_to_pi(x: Array) -> Array:
 class _Decisions:
     """One sub-step's IDM/MOBIL decisions and controller commands for the IDM vehicles (``IDMVehicle.act``)."""
 
-    def __init__(self, traffic: _Traffic, road: StraightRoad, idm_rows: Array, vehicles: list[Vehicle]) -> None:
+    def __init__(self, traffic: _Traffic, road: StraightRoad, acting: Array, vehicles: list[Vehicle]) -> None:
         self.t = traffic
         self.road = road
         self.vehicles = vehicles
-        self.rows = idm_rows[~traffic.crashed[idm_rows]]  # crashed IDM vehicles do not act
+        self.rows = acting  # the IDM rows less the crashed vehicles, which do not act
         self.n = len(vehicles)
         s, r = traffic.s, traffic.r
         self.members = (np.abs(r) <= road.width / 2 + 1) & (
