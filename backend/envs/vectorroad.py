@@ -318,10 +318,10 @@ class VectorRoad(FastRoad):
             self._carry = carry if self._carrying and stepped.lanes is not None else None
         for i, j in pairs:
             vehicles[i].handle_collisions(vehicles[j], dt)
-        carry = self._carry
-        if carry is not None:
+        kept = self._carry
+        if kept is not None:
             for i, j in pairs:  # only handle_collisions writes a vehicle after the write-back
-                carry.crashed[i], carry.crashed[j] = vehicles[i].crashed, vehicles[j].crashed
+                kept.crashed[i], kept.crashed[j] = vehicles[i].crashed, vehicles[j].crashed
 
 
 # -- state ------------------------------------------------------------------------------------------------------
