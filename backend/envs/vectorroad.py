@@ -57,6 +57,10 @@ Not vectorised, on purpose: the ego vehicle (``MDPVehicle``/``ControlledVehicle`
 itself) acts and steps through its own stock methods, and collisions are the stock ``handle_collisions`` on the
 pairs that a broad phase keeps (only pairs with a vehicle that checks collisions can do anything).
 ``tests/envs/test_vectorroad.py`` compares every vehicle after every sub-step with stock highway-env.
+
+Cost (docs/driving.md, "The vectorised road"): the carried state and the leaner numpy calls made a policy step
+1.27x faster than before them in an interleaved A/B (16.6 against 21.0 ms of CPU, 4.1x the scalar fast road in
+the same loop; 3.5x in ``make bench BENCH=road``), on a 2-core AMD EPYC under a load average of about 3.3.
 """
 
 from __future__ import annotations
