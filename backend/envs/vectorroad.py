@@ -54,13 +54,17 @@ How one sub-step is reproduced (``Road.act`` then ``Road.step``):
   :class:`FastRoad`, so the draws happen in the stock order.
 
 Not vectorised, on purpose: the ego vehicle (``MDPVehicle``/``ControlledVehicle``, whose ``act`` reads only
-itself) acts and steps through its own stock methods, and collisions are the stock ``handle_collisions`` on the
-pairs that a broad phase keeps (only pairs with a vehicle that checks collisions can do anything).
+itself) acts through its own stock method, and collisions are the stock ``handle_collisions`` on the pairs that
+a broad phase keeps (only pairs with a vehicle that checks collisions can do anything). The ego car's *step*
+is ``Vehicle.step`` (``IDMVehicle.step`` less the timer), so where its class keeps that method,
+``clip_actions``, ``on_state_update`` and IDMVehicle's ``MAX_SPEED``, ``MIN_SPEED`` and ``LENGTH``, the array
+step moves it with the traffic, taking its command from the action dict its ``act`` wrote (:class:`_Moving`).
 ``tests/envs/test_vectorroad.py`` compares every vehicle after every sub-step with stock highway-env.
 
-Cost (docs/driving.md, "The vectorised road"): the carried state and the leaner numpy calls made a policy step
-1.27x faster than before them in an interleaved A/B (16.6 against 21.0 ms of CPU, 4.1x the scalar fast road in
-the same loop; 3.5x in ``make bench BENCH=road``), on a 2-core AMD EPYC under a load average of about 3.3.
+Cost (docs/driving.md, "The vectorised road"): the carried state, the leaner numpy calls and the ego car's
+array step made a policy step 1.27x faster than before them in an interleaved A/B (20.0 against 25.3 ms of CPU,
+4.2x the scalar fast road in the same loop; 3.5x in ``make bench BENCH=road`` before the ego car's step), on a
+2-core AMD EPYC under a load average of about 3.3.
 """
 
 from __future__ import annotations
@@ -74,13 +78,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
+from highway_env.vehicle.kinematics import Vehicle
 
 from backend.envs import exactmath
 from backend.envs.fastroad import BROAD_PHASE_SLACK, CachedStraightLane, FastRoad
 
 if TYPE_CHECKING:
     from highway_env.road.road import LaneIndex, RoadNetwork
-    from highway_env.vehicle.kinematics import Vehicle
 
 #: vehicle classes whose ``act`` reads only the vehicle itself: they act and step on their own stock methods
 SELF_CONTAINED = (MDPVehicle, ControlledVehicle)
@@ -107,7 +111,23 @@ _CLASS_CONSTANTS = frozenset(
     }
 )
 
+#: the model constants of ``Vehicle.step`` (with ``clip_actions``), read from IDMVehicle by the array step
+_STEP_CONSTANTS = ("MAX_SPEED", "MIN_SPEED", "LENGTH")
+
 Array = np.ndarray
+
+
+def _steps_like_idm(vehicle: Vehicle) -> bool:
+    """Whether ``vehicle.step`` is ``Vehicle.step`` (``clip_actions``, the bicycle model, ``on_state_update``)
+    with IDMVehicle's constants: then the array step moves it too (``IDMVehicle.step`` is that plus the timer)."""
+    kind = type(vehicle)
+    return (
+        kind.step is Vehicle.step
+        and kind.clip_actions is Vehicle.clip_actions
+        and kind.on_state_update is Vehicle.on_state_update
+        and all(getattr(kind, name) == getattr(IDMVehicle, name) for name in _STEP_CONSTANTS)
+        and set(_STEP_CONSTANTS).isdisjoint(vars(vehicle))
+    )
 
 
 @dataclass(frozen=True)
@@ -186,7 +206,7 @@ class VectorRoad(FastRoad):
         self._split_memo: tuple[tuple[int, ...], tuple[list[int], list[int]] | None] | None = None
         self._split_vehicles: tuple[Vehicle, ...] = ()
         self._split_arrays: tuple[Array, Array] = (np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp))
-        self._split_idm_vehicles: list[Vehicle] = []
+        self._split_moving: _Moving | None = None
         self._commands: _Commands | None = None
         self._carrying = False
         self._carry: _Carry | None = None
@@ -244,7 +264,7 @@ class VectorRoad(FastRoad):
         self._split_memo = (key, split)
         self._split_vehicles = tuple(self.vehicles)
         self._split_arrays = (np.array(idm, dtype=np.intp), np.array(other, dtype=np.intp))
-        self._split_idm_vehicles = [self.vehicles[row] for row in idm] if split is not None else []
+        self._split_moving = None if split is None else _Moving.of(self.vehicles, idm, other)
         return split
 
     # -- Road.act -------------------------------------------------------------------------------------------
@@ -295,25 +315,32 @@ class VectorRoad(FastRoad):
             super().step(dt)
             return
         self.clear_coordinate_caches()
-        other_rows = split[1]
         vehicles = self.vehicles
         commands, self._commands = self._commands, None
         assert self._split_memo is not None  # set by _split
         key = self._split_memo[0]
         if commands is not None and commands.key is not key:
             commands = None
-        idm = self._split_arrays[0]
-        state = None if commands is None else commands.state_[idm]
-        fresh = None if commands is None or commands.unwritten is None else commands.unwritten[idm].tolist()
-        for row in other_rows:
+        moving = self._split_moving
+        assert moving is not None  # set with the split
+        rows = moving.rows
+        state = fresh = None
+        if commands is not None:
+            state = commands.state_[rows]
+            for j in moving.folded_at:  # a self-contained vehicle's command, as its own act wrote it
+                action = moving.vehicles[j].action
+                state[j, 5], state[j, 6] = action["steering"], action["acceleration"]
+            if commands.unwritten is not None:
+                fresh = commands.unwritten[rows].tolist()
+        for row in moving.unfolded:
             vehicles[row].step(dt)
-        stepped = _step_idm(self._split_idm_vehicles, road, dt, state, fresh)
+        stepped = _step_idm(moving.vehicles, road, dt, state, fresh, moving.timed)
         if commands is None:
             self._carry = None
             pairs = checked_pairs(vehicles, dt)
         else:
-            carry = commands.after_step(idm, stepped, dt)
-            for row in other_rows:  # their own stock step moved them
+            carry = commands.after_step(rows, self._split_arrays[0], stepped, dt)
+            for row in moving.unfolded:  # their own stock step moved them
                 v = vehicles[row]
                 carry.x[row], carry.y[row] = v.position
                 carry.heading[row], carry.speed[row] = v.heading, v.speed
@@ -369,23 +396,44 @@ class _Commands:
             unwritten[rows] = True
         return cls(key, state, traffic, decisions.targets, decisions.timers, unwritten)
 
-    def after_step(self, idm_rows: Array, stepped: _Stepped, dt: float) -> _Carry:
-        """The state ``_step_idm`` just wrote into the IDM vehicles, as arrays over every row (the other rows
-        hold what ``act`` saw: the caller reads them afresh)."""
+    def after_step(self, moved: Array, idm_rows: Array, stepped: _Stepped, dt: float) -> _Carry:
+        """The state ``_step_idm`` just wrote into the ``moved`` rows, as arrays over every row (the other rows
+        hold what ``act`` saw: the caller reads them afresh); the IDM rows' timers advanced by ``dt``."""
         t = self.traffic
         x, y, heading, speed = t.x.copy(), t.y.copy(), t.heading.copy(), t.speed.copy()
         lane, crashed, timer = t.lane.copy(), t.crashed.copy(), self.timer.copy()
-        x[idm_rows], y[idm_rows], heading[idm_rows], speed[idm_rows] = (
-            stepped.x,
-            stepped.y,
-            stepped.heading,
-            stepped.speed,
-        )
-        crashed[idm_rows] = stepped.crashed
+        x[moved], y[moved], heading[moved], speed[moved] = stepped.x, stepped.y, stepped.heading, stepped.speed
+        crashed[moved] = stepped.crashed
         timer[idm_rows] += dt
         if stepped.lanes is not None:
-            lane[idm_rows] = stepped.lanes
+            lane[moved] = stepped.lanes
         return _Carry(self.key, x, y, heading, speed, lane, self.target, t.target_speed, t.delta, timer, crashed, t)
+
+
+@dataclass(frozen=True)
+class _Moving:
+    """The rows the array step moves, memoised with the split: the IDM vehicles and the self-contained ones
+    whose ``step`` is ``Vehicle.step`` with the same constants (the ego car), in list order (each vehicle's
+    step reads only itself, so the order of the steps does not matter)."""
+
+    rows: Array
+    vehicles: list[Vehicle]
+    timed: list[bool]  # IDMVehicle.step: the timer advances
+    folded_at: list[int]  # positions in ``rows`` of the self-contained vehicles
+    unfolded: list[int]  # rows of self-contained vehicles that step through their own method
+
+    @classmethod
+    def of(cls, vehicles: list[Vehicle], idm: list[int], other: list[int]) -> _Moving:
+        folded = [row for row in other if _steps_like_idm(vehicles[row])]
+        rows = sorted(idm + folded)
+        idm_set, folded_set = set(idm), set(folded)
+        return cls(
+            rows=np.array(rows, dtype=np.intp),
+            vehicles=[vehicles[row] for row in rows],
+            timed=[row in idm_set for row in rows],
+            folded_at=[j for j, row in enumerate(rows) if row in folded_set],
+            unfolded=[row for row in other if row not in folded_set],
+        )
 
 
 @dataclass(frozen=True)
@@ -898,13 +946,15 @@ def _step_idm(
     dt: float,
     state: Array | None = None,
     fresh: list[bool] | None = None,
+    timed: list[bool] | None = None,
 ) -> _Stepped:
     """``IDMVehicle.step(dt)`` of every vehicle: clip the command, bicycle model, closest lane (stock order).
 
     ``state`` is the vehicles' (x, y, speed, heading, crashed, steering, acceleration) when the caller has it
     (:class:`_Commands`); otherwise it is read from the vehicles. ``fresh`` marks the vehicles whose ``act``
     left its new action dict unwritten: they get a new dict (as stock's ``act`` makes one, which its ``step``
-    then clips in place); the others' dicts are clipped in place. Returns what it wrote."""
+    then clips in place); the others' dicts are clipped in place. ``timed`` marks the vehicles whose timer
+    advances (``IDMVehicle.step``; all when None); the others step as ``Vehicle.step``. Returns what it wrote."""
     if state is None:
         state = _vehicle_state(vehicles)
     x, y, speed, heading, crashed, steering, command = state.T
@@ -932,7 +982,8 @@ def _step_idm(
     found = _closest_lanes(new_x, new_y, new_heading, road)
     closest: list[int | None] = [None] * len(vehicles) if found is None else list(found)
     indices, lanes = road.indices, road.lanes
-    for v, steer, accelerate, px, py, h, sp, k, new in zip(
+    m = len(vehicles)
+    for v, steer, accelerate, px, py, h, sp, k, new, tick in zip(
         vehicles,
         steering.tolist(),
         command.tolist(),
@@ -941,10 +992,12 @@ def _step_idm(
         list(new_heading),
         new_speed.tolist(),
         closest,
-        [False] * len(vehicles) if fresh is None else fresh,
+        [False] * m if fresh is None else fresh,
+        [True] * m if timed is None else timed,
         strict=True,
     ):
-        v.timer += dt
+        if tick:
+            v.timer += dt
         if new:
             v.action = {"steering": steer, "acceleration": accelerate}
         else:

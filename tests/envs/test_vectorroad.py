@@ -11,6 +11,7 @@ from highway_env import utils
 from highway_env.road.lane import StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle, LinearVehicle
+from highway_env.vehicle.kinematics import Vehicle
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -76,6 +77,24 @@ def test_a_policy_step_reads_the_vehicles_once_and_carries_them_between_its_sub_
         env.step(action)
     assert len(reads) == 6  # the first sub-step of each policy step; the other 14 take the carried arrays
     assert env.road._carrying is False and env.road._carry is None
+
+
+def test_the_ego_car_moves_with_the_traffic_arrays(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The ego car's act is its own; its step is Vehicle.step with IDMVehicle's constants, so the array step moves
+    # it with the traffic (the episode tests prove it the stock move).
+    stepped: list[str] = []
+    stock_step = Vehicle.step
+
+    def counted(self, dt):
+        stepped.append(type(self).__name__)
+        stock_step(self, dt)
+
+    monkeypatch.setattr(Vehicle, "step", counted)
+    env = InterjectHighwayEnv(fast=True)
+    env.reset(seed=3)
+    for action in (1, 0, 3):
+        env.step(action)
+    assert stepped == []
 
 
 def test_a_vehicle_changed_between_policy_steps_is_read_again() -> None:
