@@ -31,34 +31,60 @@ How one sub-step is reproduced (``Road.act`` then ``Road.step``):
   rare elements (and non-finite ones) are computed by the stock ``local_coordinates``.
 * **Hand-over.** ``act`` gathers the state and writes the commands; ``step`` of the same sub-step takes both
   from ``act`` as arrays (:class:`_Commands`) instead of reading them back, since nothing moves a vehicle in
-  between.
+  between; the collision checks take the stepped positions, headings and speeds from the same arrays.
+* **Carried state.** Every ``step`` writes every vehicle back, so whatever reads a vehicle after a sub-step
+  (observation, reward, frames, recorded traffic, snapshots, previews and their roll-backs) sees what stock
+  leaves there, with nothing to flush. What is *not* repeated is the reading: inside
+  :meth:`VectorRoad.carried_state`, which :class:`~backend.envs.highway.InterjectHighwayEnv` holds around
+  its ``_simulate`` (the sub-steps of one policy step), the next ``act`` takes the IDM vehicles' state from the
+  arrays the last ``step`` wrote (:class:`_Carry`: positions, headings, speeds, lanes, the targets and timers
+  ``act`` set, crash flags, updated after ``handle_collisions``, the only writer after the write-back) and
+  reads only the self-contained vehicles (the ego car, which its action changes) afresh. The invariant the
+  env guarantees: between two sub-steps of ``_simulate`` nothing but the road and the ego car's action writes
+  a vehicle (highway-env's loop only renders there, and this env's ``_automatic_rendering`` only reads). The
+  carried state is dropped on leaving the context, on any sub-step off the vector path and for any other
+  vehicle list, and a copy of the road (snapshot, pickle) carries nothing, so the first sub-step of every
+  policy step, and every sub-step of a caller that drives the road itself, reads the vehicles. In the same
+  context ``act`` leaves the acting vehicles' new action dicts to the ``step`` that always follows it there
+  (which writes each a new dict holding the clipped command, as stock's ``act`` makes one and its ``step``
+  clips it in place); a caller outside the context gets them from ``act`` itself.
 * **Random draws.** A sub-step of IDM vehicles draws no random number unless a vehicle reaches the end of its
   lane (``follow_road``); then, as for anything else the vector path does not cover (other vehicle classes,
   routes, several roads, recorded histories, road objects), the whole sub-step takes the scalar path of
   :class:`FastRoad`, so the draws happen in the stock order.
 
 Not vectorised, on purpose: the ego vehicle (``MDPVehicle``/``ControlledVehicle``, whose ``act`` reads only
-itself) acts and steps through its own stock methods, and collisions are the stock ``handle_collisions`` on the
-pairs that a broad phase keeps (only pairs with a vehicle that checks collisions can do anything).
+itself) acts through its own stock method, and collisions are the stock ``handle_collisions`` on the pairs that
+a broad phase keeps (only pairs with a vehicle that checks collisions can do anything). The ego car's *step*
+is ``Vehicle.step`` (``IDMVehicle.step`` less the timer), so where its class keeps that method,
+``clip_actions``, ``on_state_update`` and IDMVehicle's ``MAX_SPEED``, ``MIN_SPEED`` and ``LENGTH``, the array
+step moves it with the traffic, taking its command from the action dict its ``act`` wrote (:class:`_Moving`).
 ``tests/envs/test_vectorroad.py`` compares every vehicle after every sub-step with stock highway-env.
+
+Cost (docs/driving.md, "The vectorised road"): the carried state, the leaner numpy calls and the ego car's
+array step made a policy step 1.27x faster than before them in an interleaved A/B (20.0 against 25.3 ms of CPU,
+4.2x the scalar fast road in the same loop; 3.5x in ``make bench BENCH=road`` before the ego car's step), on a
+2-core AMD EPYC under a load average of about 3.3.
 """
 
 from __future__ import annotations
 
 import functools
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
+from highway_env.vehicle.kinematics import Vehicle
 
 from backend.envs import exactmath
 from backend.envs.fastroad import BROAD_PHASE_SLACK, CachedStraightLane, FastRoad
 
 if TYPE_CHECKING:
     from highway_env.road.road import LaneIndex, RoadNetwork
-    from highway_env.vehicle.kinematics import Vehicle
 
 #: vehicle classes whose ``act`` reads only the vehicle itself: they act and step on their own stock methods
 SELF_CONTAINED = (MDPVehicle, ControlledVehicle)
@@ -85,7 +111,23 @@ _CLASS_CONSTANTS = frozenset(
     }
 )
 
+#: the model constants of ``Vehicle.step`` (with ``clip_actions``), read from IDMVehicle by the array step
+_STEP_CONSTANTS = ("MAX_SPEED", "MIN_SPEED", "LENGTH")
+
 Array = np.ndarray
+
+
+def _steps_like_idm(vehicle: Vehicle) -> bool:
+    """Whether ``vehicle.step`` is ``Vehicle.step`` (``clip_actions``, the bicycle model, ``on_state_update``)
+    with IDMVehicle's constants: then the array step moves it too (``IDMVehicle.step`` is that plus the timer)."""
+    kind = type(vehicle)
+    return (
+        kind.step is Vehicle.step
+        and kind.clip_actions is Vehicle.clip_actions
+        and kind.on_state_update is Vehicle.on_state_update
+        and all(getattr(kind, name) == getattr(IDMVehicle, name) for name in _STEP_CONSTANTS)
+        and set(_STEP_CONSTANTS).isdisjoint(vars(vehicle))
+    )
 
 
 @dataclass(frozen=True)
@@ -145,7 +187,7 @@ class StraightRoad:
         s = x[:, None] - self.x0[None, :]
         r = y[:, None] - self.y0[None, :]
         odd = (s == 0.0) | ((r == 0.0) & np.signbit(r)) | ~np.isfinite(s) | ~np.isfinite(r)
-        if odd.any():
+        if np.count_nonzero(odd):
             for i, k in zip(*np.nonzero(odd), strict=True):
                 s[i, k], r[i, k] = self.lanes[k].local_coordinates(np.array([x[i], y[i]]))
         return s, r
@@ -163,7 +205,31 @@ class VectorRoad(FastRoad):
         self._layout: tuple[RoadNetwork, StraightRoad | None] | None = None
         self._split_memo: tuple[tuple[int, ...], tuple[list[int], list[int]] | None] | None = None
         self._split_vehicles: tuple[Vehicle, ...] = ()
+        self._split_arrays: tuple[Array, Array] = (np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp))
+        self._split_moving: _Moving | None = None
         self._commands: _Commands | None = None
+        self._carrying = False
+        self._carry: _Carry | None = None
+
+    def __getstate__(self) -> dict:
+        """A copy (snapshot, pickle) starts outside any :meth:`carried_state` and with nothing handed over."""
+        state = dict(self.__dict__)
+        state.update(_commands=None, _carrying=False, _carry=None)
+        return state
+
+    @contextmanager
+    def carried_state(self) -> Iterator[None]:
+        """Inside, the IDM vehicles' state is carried as arrays from each ``step`` to the next ``act``.
+
+        The caller promises that between this road's sub-steps nothing but the road itself writes an IDM
+        vehicle (the env's ``_simulate``: the ego car's action and readers only); every vehicle is still written
+        back at the end of every ``step``, so readers never depend on it (module docstring)."""
+        outer = self._carrying, self._carry
+        self._carrying, self._carry = True, None
+        try:
+            yield
+        finally:
+            self._carrying, self._carry = outer[0], None
 
     # -- applicability ------------------------------------------------------------------------------------
 
@@ -197,6 +263,8 @@ class VectorRoad(FastRoad):
                 break
         self._split_memo = (key, split)
         self._split_vehicles = tuple(self.vehicles)
+        self._split_arrays = (np.array(idm, dtype=np.intp), np.array(other, dtype=np.intp))
+        self._split_moving = None if split is None else _Moving.of(self.vehicles, idm, other)
         return split
 
     # -- Road.act -------------------------------------------------------------------------------------------
@@ -204,6 +272,7 @@ class VectorRoad(FastRoad):
     def act(self) -> None:
         """Every vehicle's decision, the IDM vehicles' all at once (module docstring)."""
         self._commands = None
+        carry, self._carry = self._carry, None
         split = self._split()
         road = self.straight_road() if split is not None else None
         if split is None or road is None or not split[0]:
@@ -211,20 +280,29 @@ class VectorRoad(FastRoad):
             return
         idm_rows, other_rows = split
         vehicles = self.vehicles
-        if any(vehicles[row].route for row in idm_rows):
+        assert self._split_memo is not None  # set by _split
+        key = self._split_memo[0]
+        traffic = None
+        if carry is not None and carry.key is key:
+            traffic = _Traffic.carried(carry, vehicles, other_rows, self._split_arrays[1], road)
+        else:
+            if any(vehicles[row].route for row in idm_rows):
+                super().act()
+                return
+            traffic = _Traffic.gather(vehicles, road)
+        if traffic is None:
             super().act()
             return
-        traffic = _Traffic.gather(vehicles, road)
-        rows = np.array(idm_rows, dtype=np.intp)
-        if traffic is None or traffic.reaches_lane_end(rows[~traffic.crashed[rows]], road):
+        rows = self._split_arrays[0]
+        acting = rows[~traffic.crashed[rows]]
+        if traffic.reaches_lane_end(acting, road):
             super().act()
             return
         for row in other_rows:
             vehicles[row].act()
-        decisions = _Decisions(traffic, road, rows, vehicles)
-        steering, acceleration = decisions.apply()
-        assert self._split_memo is not None  # set by _split
-        self._commands = _Commands.of(self._split_memo[0], traffic, decisions.rows, steering, acceleration)
+        decisions = _Decisions(traffic, road, acting, vehicles)
+        steering, acceleration = decisions.apply(write=not self._carrying)
+        self._commands = _Commands.of(key, traffic, decisions, steering, acceleration, self._carrying)
 
     # -- Road.step ------------------------------------------------------------------------------------------
 
@@ -233,19 +311,48 @@ class VectorRoad(FastRoad):
         split = self._split()
         road = self.straight_road() if split is not None else None
         if split is None or road is None or not split[0]:
+            self._carry = None
             super().step(dt)
             return
         self.clear_coordinate_caches()
-        idm_rows, other_rows = split
         vehicles = self.vehicles
         commands, self._commands = self._commands, None
         assert self._split_memo is not None  # set by _split
-        state = None if commands is None else commands.state(self._split_memo[0], idm_rows)
-        for row in other_rows:
+        key = self._split_memo[0]
+        if commands is not None and commands.key is not key:
+            commands = None
+        moving = self._split_moving
+        assert moving is not None  # set with the split
+        rows = moving.rows
+        state = fresh = None
+        if commands is not None:
+            state = commands.state_[rows]
+            for j in moving.folded_at:  # a self-contained vehicle's command, as its own act wrote it
+                action = moving.vehicles[j].action
+                state[j, 5], state[j, 6] = action["steering"], action["acceleration"]
+            if commands.unwritten is not None:
+                fresh = commands.unwritten[rows].tolist()
+        for row in moving.unfolded:
             vehicles[row].step(dt)
-        _step_idm([vehicles[row] for row in idm_rows], road, dt, state)
-        for i, j in checked_pairs(vehicles, dt):
+        stepped = _step_idm(moving.vehicles, road, dt, state, fresh, moving.timed)
+        if commands is None:
+            self._carry = None
+            pairs = checked_pairs(vehicles, dt)
+        else:
+            carry = commands.after_step(rows, self._split_arrays[0], stepped, dt)
+            for row in moving.unfolded:  # their own stock step moved them
+                v = vehicles[row]
+                carry.x[row], carry.y[row] = v.position
+                carry.heading[row], carry.speed[row] = v.heading, v.speed
+            body = commands.traffic.body
+            pairs = _checked_pairs(carry.x, carry.y, carry.heading, carry.speed, body, dt)
+            self._carry = carry if self._carrying and stepped.lanes is not None else None
+        for i, j in pairs:
             vehicles[i].handle_collisions(vehicles[j], dt)
+        kept = self._carry
+        if kept is not None:
+            for i, j in pairs:  # only handle_collisions writes a vehicle after the write-back
+                kept.crashed[i], kept.crashed[j] = vehicles[i].crashed, vehicles[j].crashed
 
 
 # -- state ------------------------------------------------------------------------------------------------------
@@ -262,19 +369,128 @@ class _Commands:
 
     key: tuple[int, ...]
     state_: Array  # (n, 7): x, y, speed, heading, crashed, steering, acceleration; row = position in the list
+    traffic: _Traffic  # what act gathered (or carried)
+    target: Array  # every vehicle's target lane after act
+    timer: Array  # every vehicle's lane-change timer after act
+    unwritten: Array | None  # the acting rows, when act left their new action dicts for step to write
 
     @classmethod
-    def of(cls, key: tuple[int, ...], traffic: _Traffic, rows: Array, steering: Array, acceleration: Array):
+    def of(
+        cls,
+        key: tuple[int, ...],
+        traffic: _Traffic,
+        decisions: _Decisions,
+        steering: Array,
+        acceleration: Array,
+        deferred: bool,
+    ) -> _Commands:
+        rows = decisions.rows
         n = traffic.speed.size
         state = np.zeros((n, 7), dtype=np.float64)
         state[:, 0], state[:, 1] = traffic.x, traffic.y
         state[:, 2], state[:, 3], state[:, 4] = traffic.speed, traffic.heading, traffic.crashed
         state[rows, 5], state[rows, 6] = steering, acceleration  # crashed vehicles' commands are overridden
-        return cls(key, state)
+        unwritten = None
+        if deferred:
+            unwritten = np.zeros(n, dtype=bool)
+            unwritten[rows] = True
+        return cls(key, state, traffic, decisions.targets, decisions.timers, unwritten)
 
-    def state(self, key: tuple[int, ...], rows: list[int]) -> Array | None:
-        """The (len(rows), 7) state of ``_step_idm`` for the IDM rows, or None when ``key`` is not this act's."""
-        return self.state_[rows] if key is self.key else None
+    def after_step(self, moved: Array, idm_rows: Array, stepped: _Stepped, dt: float) -> _Carry:
+        """The state ``_step_idm`` just wrote into the ``moved`` rows, as arrays over every row (the other rows
+        hold what ``act`` saw: the caller reads them afresh); the IDM rows' timers advanced by ``dt``."""
+        t = self.traffic
+        x, y, heading, speed = t.x.copy(), t.y.copy(), t.heading.copy(), t.speed.copy()
+        lane, crashed, timer = t.lane.copy(), t.crashed.copy(), self.timer.copy()
+        x[moved], y[moved], heading[moved], speed[moved] = stepped.x, stepped.y, stepped.heading, stepped.speed
+        crashed[moved] = stepped.crashed
+        timer[idm_rows] += dt
+        if stepped.lanes is not None:
+            lane[moved] = stepped.lanes
+        return _Carry(self.key, x, y, heading, speed, lane, self.target, t.target_speed, t.delta, timer, crashed, t)
+
+
+@dataclass(frozen=True)
+class _Moving:
+    """The rows the array step moves, memoised with the split: the IDM vehicles and the self-contained ones
+    whose ``step`` is ``Vehicle.step`` with the same constants (the ego car), in list order (each vehicle's
+    step reads only itself, so the order of the steps does not matter)."""
+
+    rows: Array
+    vehicles: list[Vehicle]
+    timed: list[bool]  # IDMVehicle.step: the timer advances
+    folded_at: list[int]  # positions in ``rows`` of the self-contained vehicles
+    unfolded: list[int]  # rows of self-contained vehicles that step through their own method
+
+    @classmethod
+    def of(cls, vehicles: list[Vehicle], idm: list[int], other: list[int]) -> _Moving:
+        folded = [row for row in other if _steps_like_idm(vehicles[row])]
+        rows = sorted(idm + folded)
+        idm_set, folded_set = set(idm), set(folded)
+        return cls(
+            rows=np.array(rows, dtype=np.intp),
+            vehicles=[vehicles[row] for row in rows],
+            timed=[row in idm_set for row in rows],
+            folded_at=[j for j, row in enumerate(rows) if row in folded_set],
+            unfolded=[row for row in other if row not in folded_set],
+        )
+
+
+@dataclass(frozen=True)
+class _Carry:
+    """Every vehicle's state after a ``step`` inside :meth:`VectorRoad.carried_state`, for the next ``act``: the
+    IDM rows are the values just written into those vehicles, the other rows are read again by that ``act``."""
+
+    key: tuple[int, ...]
+    x: Array
+    y: Array
+    heading: Array
+    speed: Array
+    lane: Array
+    target: Array
+    target_speed: Array
+    delta: Array
+    timer: Array
+    crashed: Array
+    traffic: _Traffic  # the act's, for what no sub-step changes (enable_lane_change, the collision body)
+
+
+def _read_rows(vehicles: list[Vehicle], road: StraightRoad) -> tuple[Array, Array, Array, Array] | None:
+    """(lane, target lane, position (m, 2), scalars (m, 11)) of ``vehicles``; the scalars are heading, speed,
+    target speed, DELTA, timer, crashed, enable_lane_change (the defaults of a vehicle without them), LENGTH,
+    WIDTH, diagonal and check_collisions. None when a vehicle is not on one of the road's lanes."""
+    lane_of, lanes = road.lane_of, road.lanes
+    try:
+        lane = [lane_of[v.lane_index] for v in vehicles]
+        target = [lane_of[v.target_lane_index] for v in vehicles]
+    except (KeyError, TypeError, AttributeError):
+        return None
+    if any(v.lane is not lanes[k] for v, k in zip(vehicles, lane, strict=True)):
+        return None
+    position = np.array([v.position for v in vehicles], dtype=np.float64)
+    if position.shape != (len(vehicles), 2):
+        return None
+    default_delta = IDMVehicle.DELTA
+    scalars = np.array(
+        [
+            (
+                v.heading,
+                v.speed,
+                getattr(v, "target_speed", 0),
+                getattr(v, "DELTA", default_delta),
+                getattr(v, "timer", 0.0),
+                v.crashed,
+                getattr(v, "enable_lane_change", False),
+                v.LENGTH,
+                v.WIDTH,
+                v.diagonal,
+                v.check_collisions,
+            )
+            for v in vehicles
+        ],
+        dtype=np.float64,
+    )
+    return np.array(lane, dtype=np.intp), np.array(target, dtype=np.intp), position, scalars
 
 
 @dataclass
@@ -292,6 +508,7 @@ class _Traffic:
     timer: Array
     crashed: Array
     lane_change: Array  # enable_lane_change
+    body: Array  # (n, 4): LENGTH, WIDTH, diagonal, check_collisions (the collision checks' inputs)
     s: Array  # (n, K) longitudinal coordinate on every lane
     r: Array  # (n, K) lateral coordinate on every lane
     cos: Array
@@ -299,48 +516,68 @@ class _Traffic:
 
     @classmethod
     def gather(cls, vehicles: list[Vehicle], road: StraightRoad) -> _Traffic | None:
-        lane_of, lanes = road.lane_of, road.lanes
-        try:
-            lane = [lane_of[v.lane_index] for v in vehicles]
-            target = [lane_of[v.target_lane_index] for v in vehicles]
-        except (KeyError, TypeError, AttributeError):
+        """Read from the vehicles."""
+        read = _read_rows(vehicles, road)
+        if read is None:
             return None
-        if any(v.lane is not lanes[k] for v, k in zip(vehicles, lane, strict=True)):
-            return None
-        position = np.array([v.position for v in vehicles], dtype=np.float64)
-        if position.shape != (len(vehicles), 2) or not np.isfinite(position).all():
-            return None
-        default_delta = IDMVehicle.DELTA
-        scalars = np.array(
-            [
-                (
-                    v.heading,
-                    v.speed,
-                    getattr(v, "target_speed", 0),
-                    getattr(v, "DELTA", default_delta),
-                    getattr(v, "timer", 0.0),
-                    v.crashed,
-                    getattr(v, "enable_lane_change", False),
-                )
-                for v in vehicles
-            ],
-            dtype=np.float64,
+        lane, target, position, scalars = read
+        return cls._of(
+            position[:, 0].copy(),
+            position[:, 1].copy(),
+            scalars[:, 0].copy(),
+            scalars[:, 1].copy(),
+            lane,
+            target,
+            scalars[:, 2].copy(),
+            scalars[:, 3].copy(),
+            scalars[:, 4].copy(),
+            scalars[:, 5] != 0,
+            scalars[:, 6] != 0,
+            scalars[:, 7:].copy(),
+            road,
         )
-        heading = scalars[:, 0].copy()
-        x, y = position[:, 0].copy(), position[:, 1].copy()
+
+    @classmethod
+    def carried(cls, carry: _Carry, vehicles: list[Vehicle], others: list[int], other_rows: Array, road: StraightRoad):
+        """The carried state, with the ``other_rows`` (the self-contained vehicles, ``others`` as a list) read
+        afresh."""
+        x, y, heading, speed = carry.x, carry.y, carry.heading, carry.speed
+        lane, target, target_speed, delta = carry.lane, carry.target.copy(), carry.target_speed, carry.delta
+        timer, crashed, before = carry.timer, carry.crashed, carry.traffic
+        lane_change, body = before.lane_change, before.body
+        if others:
+            read = _read_rows([vehicles[row] for row in others], road)
+            if read is None:
+                return None
+            lane[other_rows], target[other_rows], position, scalars = read
+            x[other_rows], y[other_rows] = position[:, 0], position[:, 1]
+            heading[other_rows], speed[other_rows] = scalars[:, 0], scalars[:, 1]
+            target_speed, delta = target_speed.copy(), delta.copy()
+            target_speed[other_rows], delta[other_rows], timer[other_rows] = scalars[:, 2], scalars[:, 3], scalars[:, 4]
+            crashed[other_rows] = scalars[:, 5] != 0
+            lane_change, body = lane_change.copy(), body.copy()
+            lane_change[other_rows] = scalars[:, 6] != 0
+            body[other_rows] = scalars[:, 7:]
+        return cls._of(x, y, heading, speed, lane, target, target_speed, delta, timer, crashed, lane_change, body, road)
+
+    @classmethod
+    def _of(cls, x, y, heading, speed, lane, target, target_speed, delta, timer, crashed, lane_change, body, road):
+        if np.count_nonzero(~np.isfinite(x)) or np.count_nonzero(~np.isfinite(y)):
+            return None
         s, r = road.coordinates(x, y)
         return cls(
             x=x,
             y=y,
             heading=heading,
-            speed=scalars[:, 1].copy(),
-            lane=np.array(lane, dtype=np.intp),
-            target=np.array(target, dtype=np.intp),
-            target_speed=scalars[:, 2].copy(),
-            delta=scalars[:, 3].copy(),
-            timer=scalars[:, 4].copy(),
-            crashed=scalars[:, 5] != 0,
-            lane_change=scalars[:, 6] != 0,
+            speed=speed,
+            lane=lane,
+            target=target,
+            target_speed=target_speed,
+            delta=delta,
+            timer=timer,
+            crashed=crashed,
+            lane_change=lane_change,
+            body=body,
             s=s,
             r=r,
             cos=exactmath.cos(heading),
@@ -349,7 +586,7 @@ class _Traffic:
 
     def reaches_lane_end(self, rows: Array, road: StraightRoad) -> bool:
         """Whether a vehicle of ``rows`` is past its target lane's end (``follow_road`` would pick a next lane)."""
-        return bool(np.any(self.s[rows, self.target[rows]] > road.length - road.vehicle_length / 2))
+        return bool(np.count_nonzero(self.s[rows, self.target[rows]] > road.length - road.vehicle_length / 2))
 
 
 # -- vector forms of stock helpers --------------------------------------------------------------------------
@@ -359,7 +596,7 @@ def _clip(x: Array, low: float, high: float) -> Array:
     """``np.clip`` of each scalar, with its tie and NaN rules (see :func:`backend.envs.scalarclip.scalar_clip`),
     for ``low <= high`` (every call here): ``x`` itself (not a copy) when no element is outside the bounds."""
     below, above = x < low, x > high
-    if not (below | above).any():
+    if not (np.count_nonzero(below) or np.count_nonzero(above)):
         return x  # a NaN compares false both ways and stays, as in the two np.where below
     low_bounded = np.where(below, low, x)
     return np.where(low_bounded > high, high, low_bounded)
@@ -368,7 +605,7 @@ def _clip(x: Array, low: float, high: float) -> Array:
 def _not_zero(x: Array, eps: float = 1e-2) -> Array:
     """``highway_env.utils.not_zero`` of each element (``x`` itself, not a copy, when every ``|x| > eps``)."""
     large = np.abs(x) > eps
-    if large.all():
+    if np.count_nonzero(large) == large.size:
         return x
     return np.where(large, x, np.where(x >= 0, eps, -eps))
 
@@ -376,7 +613,15 @@ def _not_zero(x: Array, eps: float = 1e-2) -> Array:
 def _wrap_to_pi(x: Array) -> Array:
     """``highway_env.utils.wrap_to_pi`` of each element."""
     shifted = x + np.pi
-    return exactmath.remainder(shifted, np.full(shifted.shape, 2 * np.pi)) - np.pi
+    return exactmath.remainder(shifted, _two_pi(shifted.shape)) - np.pi
+
+
+@functools.lru_cache(maxsize=16)
+def _two_pi(shape: tuple[int, ...]) -> Array:
+    """An array of ``2 * np.pi`` (read-only; memoised, the shapes rarely change)."""
+    array = np.full(shape, 2 * np.pi)
+    array.flags.writeable = False
+    return array
 
 
 # -- Road.act for the IDM vehicles ----------------------------------------------------------------------------
@@ -385,11 +630,11 @@ def _wrap_to_pi(x: Array) -> Array:
 class _Decisions:
     """One sub-step's IDM/MOBIL decisions and controller commands for the IDM vehicles (``IDMVehicle.act``)."""
 
-    def __init__(self, traffic: _Traffic, road: StraightRoad, idm_rows: Array, vehicles: list[Vehicle]) -> None:
+    def __init__(self, traffic: _Traffic, road: StraightRoad, acting: Array, vehicles: list[Vehicle]) -> None:
         self.t = traffic
         self.road = road
         self.vehicles = vehicles
-        self.rows = idm_rows[~traffic.crashed[idm_rows]]  # crashed IDM vehicles do not act
+        self.rows = acting  # the IDM rows less the crashed vehicles, which do not act
         self.n = len(vehicles)
         s, r = traffic.s, traffic.r
         self.members = (np.abs(r) <= road.width / 2 + 1) & (
@@ -432,9 +677,10 @@ class _Decisions:
 
     # decisions -----------------------------------------------------------------------------------------------
 
-    def apply(self) -> tuple[Array, Array]:
+    def apply(self, write: bool = True) -> tuple[Array, Array]:
         """Lane decisions in list order, then each acting vehicle's command (``IDMVehicle.act``): returns the
-        steering and acceleration commands of the acting rows (``self.rows``), as written to the vehicles."""
+        steering and acceleration commands of the acting rows (``self.rows``), as written to the vehicles
+        (``write``) or left for the ``step`` that follows to write (:class:`_Commands`)."""
         t, rows, n, lanes = self.t, self.rows, self.n, len(self.road.lanes)
         lane, target = t.lane, t.target
         changers = rows[t.lane_change[rows]]
@@ -444,7 +690,7 @@ class _Decisions:
         # every acceleration this sub-step needs, in one batch: each vehicle behind its front vehicle on every
         # lane (IDM on the current and target lane; MOBIL's self_a and self_pred_a), then MOBIL's other terms
         mobil = _MobilCandidates(self, deciders)
-        own_ego = np.repeat(np.arange(n), lanes)
+        own_ego = _own_rows(n, lanes)
         accelerations = self.acceleration(
             np.concatenate([own_ego, mobil.egos]),
             np.concatenate([self.front.ravel(), mobil.fronts]),
@@ -458,6 +704,8 @@ class _Decisions:
         lanes_now = lane.tolist()
         vehicles, indices = self.vehicles, self.road.indices
         choice_of = dict(zip(deciders.tolist(), choice.tolist(), strict=True))
+        self.timers = t.timer.copy()
+        self.timers[deciders] = 0.0  # change_lane_policy restarts the timer of every decider
         for row in changers.tolist():
             if lanes_now[row] != live[row]:
                 goal = live[row]
@@ -470,15 +718,17 @@ class _Decisions:
                 if chosen >= 0:
                     live[row] = chosen
                     vehicles[row].target_lane_index = indices[chosen]
-        final = np.array(live, dtype=np.intp)[rows]
+        self.targets = np.array(live, dtype=np.intp)
+        final = self.targets[rows]
         steering = self.steering(rows, final)
         own = lane[rows]
         current, on_target = behind_front[rows, own], behind_front[rows, final]
         # min(current, on_target) during a lane change, then the clip
         acceleration = np.where((own != final) & (on_target < current), on_target, current)
         acceleration = _clip(acceleration, -IDMVehicle.ACC_MAX, IDMVehicle.ACC_MAX)
-        for row, steer, accelerate in zip(rows.tolist(), list(steering), list(acceleration), strict=True):
-            vehicles[row].action = {"steering": steer, "acceleration": accelerate}
+        if write:
+            for row, steer, accelerate in zip(rows.tolist(), list(steering), list(acceleration), strict=True):
+                vehicles[row].action = {"steering": steer, "acceleration": accelerate}
         return steering, acceleration
 
     def abort_candidates(self, ongoing: Array) -> dict[int, list[int]]:
@@ -488,7 +738,7 @@ class _Decisions:
             return {}
         t, n = self.t, self.n
         ego = np.repeat(ongoing, n)
-        other = np.tile(np.arange(n), ongoing.size)
+        other = np.arange(n * ongoing.size) % n
         lane = t.lane[ego]
         distance = t.s[other, lane] - t.s[ego, lane]
         gap = self.desired_gap(ego, other)
@@ -541,7 +791,7 @@ class _MobilCandidates:
         # (old_following behind old_preceding), each with the decider's DELTA
         self.egos = np.concatenate([self.new_following, self.new_following, self.old_following, self.old_following])
         self.fronts = np.concatenate([self.new_preceding, egos, egos, self.old_preceding])
-        self.deltas = np.tile(t.delta[egos], 4)
+        self.deltas = t.delta[np.concatenate([egos, egos, egos, egos])]
 
     def choices(self, behind_front: Array, extra: Array) -> Array:
         """The chosen lane of each decider, -1 for none."""
@@ -562,7 +812,8 @@ class _MobilCandidates:
             & ~(new_following_pred_a < -IDMVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED)
             & ~(jerk < IDMVehicle.LANE_CHANGE_MIN_ACC_GAIN)
         )
-        slot = np.concatenate([np.arange(self.deciders.size)] * 2)[self.has]
+        every = np.arange(self.deciders.size)
+        slot = np.concatenate([every, every])[self.has]
         lefts = int(self.has[: self.deciders.size].sum())
         for part in (slice(0, lefts), slice(lefts, m)):  # right is decided after left, and wins
             chosen = accept[part]
@@ -583,39 +834,41 @@ def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
     # lane-major entries k * n + i; when every lane starts at the same x, a vehicle's coordinate is the same on
     # every lane and one column is ranked (ranks within a lane compare as the ranks among all coordinates do;
     # NaNs take the general path)
-    same_on_every_lane = bool((s == s[:, :1]).all())
-    key = np.tile(_ranks(s[:, 0]), lanes) if same_on_every_lane else _ranks(s.T.ravel())
+    same_on_every_lane = not np.count_nonzero(s != s[:, :1])  # a NaN differs from itself: general path
+    key = _ranks(s[:, 0])[query_row] if same_on_every_lane else _ranks(s.T.ravel())
     key += lane_offset
 
-    member_at = np.flatnonzero(members.T.ravel())  # by lane, then list order
+    member_at = members.T.ravel().nonzero()[0]  # by lane, then list order
     m = member_at.size
     if m == 0:
         none = np.full((n, lanes), -1, dtype=np.intp)
         return none, none.copy()
     member_keys = key[member_at]
-    order = np.argsort(member_keys, kind="stable")  # stable: equal keys stay in list order
+    order = member_keys.argsort(kind="stable")  # stable: equal keys stay in list order
     sorted_keys = member_keys[order]
     who = member_at[order] % n
     lane_of = member_at[order] // n
     starts_run = np.empty(m, dtype=bool)
     starts_run[0] = True
     np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=starts_run[1:])
-    run_starts = np.flatnonzero(starts_run)
-    run_ends = np.append(run_starts[1:] - 1, m - 1)
-    run = np.cumsum(starts_run) - 1
+    run_starts = starts_run.nonzero()[0]
+    run_ends = np.empty_like(run_starts)
+    np.subtract(run_starts[1:], 1, out=run_ends[:-1])
+    run_ends[-1] = m - 1
+    run = starts_run.cumsum() - 1
     run_first, run_last = run_starts[run], run_ends[run]
 
-    at = np.searchsorted(sorted_keys, key, side="left")  # first key >= the query: the start of a run
+    at = sorted_keys.searchsorted(key, side="left")  # first key >= the query: the start of a run
     below = np.maximum(at - 1, 0)
     rear = np.where((at > 0) & (lane_of[below] == query_lane), who[run_first[below]], -1)
     here = np.minimum(at, m - 1)
     last = run_last[here]
     front = np.where((at < m) & (lane_of[here] == query_lane), who[last], -1)
     itself = front == query_row
-    if itself.any():
+    if np.count_nonzero(itself):
         same_run = itself & (last > here)  # another vehicle shares the run: the one before, in list order
         front[same_run] = who[last[same_run] - 1]
-        alone = np.flatnonzero(itself & ~same_run)  # the next run on the same lane, if any
+        alone = (itself & ~same_run).nonzero()[0]  # the next run on the same lane, if any
         following = np.minimum(last[alone] + 1, m - 1)
         beyond = (last[alone] + 1 < m) & (lane_of[following] == query_lane[alone])
         front[alone] = np.where(beyond, who[run_last[following]], -1)
@@ -624,7 +877,7 @@ def _neighbours(s: Array, members: Array) -> tuple[Array, Array]:
 
 def _ranks(values: Array) -> Array:
     """Each value's rank among the distinct values (equal values, equal ranks), as intp."""
-    by_value = np.argsort(values)
+    by_value = values.argsort()
     ordered = values[by_value]
     distinct = np.empty(values.size, dtype=np.intp)
     distinct[0] = 0
@@ -643,6 +896,14 @@ def _query_layout(n: int, lanes: int) -> tuple[Array, Array, Array]:
     for array in arrays:
         array.flags.writeable = False
     return arrays
+
+
+@functools.lru_cache(maxsize=16)
+def _own_rows(n: int, lanes: int) -> Array:
+    """Row i repeated once per lane (i * lanes + k -> i), read-only: the ego of each (vehicle, lane) entry."""
+    rows = np.repeat(np.arange(n), lanes)
+    rows.flags.writeable = False
+    return rows
 
 
 # -- Road.step for the IDM vehicles -----------------------------------------------------------------------------
@@ -667,11 +928,33 @@ def _vehicle_state(vehicles: list[Vehicle]) -> Array:
     )
 
 
-def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Array | None = None) -> None:
+@dataclass(frozen=True)
+class _Stepped:
+    """What :func:`_step_idm` wrote into its vehicles, in their order."""
+
+    x: Array
+    y: Array
+    heading: Array
+    speed: Array
+    crashed: Array
+    lanes: list[int] | None  # each vehicle's lane number, None when ``on_state_update`` chose them
+
+
+def _step_idm(
+    vehicles: list[Vehicle],
+    road: StraightRoad,
+    dt: float,
+    state: Array | None = None,
+    fresh: list[bool] | None = None,
+    timed: list[bool] | None = None,
+) -> _Stepped:
     """``IDMVehicle.step(dt)`` of every vehicle: clip the command, bicycle model, closest lane (stock order).
 
     ``state`` is the vehicles' (x, y, speed, heading, crashed, steering, acceleration) when the caller has it
-    (:class:`_Commands`); otherwise it is read from the vehicles."""
+    (:class:`_Commands`); otherwise it is read from the vehicles. ``fresh`` marks the vehicles whose ``act``
+    left its new action dict unwritten: they get a new dict (as stock's ``act`` makes one, which its ``step``
+    then clips in place); the others' dicts are clipped in place. ``timed`` marks the vehicles whose timer
+    advances (``IDMVehicle.step``; all when None); the others step as ``Vehicle.step``. Returns what it wrote."""
     if state is None:
         state = _vehicle_state(vehicles)
     x, y, speed, heading, crashed, steering, command = state.T
@@ -699,7 +982,8 @@ def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Arr
     found = _closest_lanes(new_x, new_y, new_heading, road)
     closest: list[int | None] = [None] * len(vehicles) if found is None else list(found)
     indices, lanes = road.indices, road.lanes
-    for v, steer, accelerate, px, py, h, sp, k in zip(
+    m = len(vehicles)
+    for v, steer, accelerate, px, py, h, sp, k, new, tick in zip(
         vehicles,
         steering.tolist(),
         command.tolist(),
@@ -708,11 +992,18 @@ def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Arr
         list(new_heading),
         new_speed.tolist(),
         closest,
+        [False] * m if fresh is None else fresh,
+        [True] * m if timed is None else timed,
         strict=True,
     ):
-        v.timer += dt
-        v.action["steering"] = steer
-        v.action["acceleration"] = accelerate
+        if tick:
+            v.timer += dt
+        if new:
+            v.action = {"steering": steer, "acceleration": accelerate}
+        else:
+            action = v.action
+            action["steering"] = steer
+            action["acceleration"] = accelerate
         position = v.position
         position[0] = px
         position[1] = py
@@ -726,6 +1017,8 @@ def _step_idm(vehicles: list[Vehicle], road: StraightRoad, dt: float, state: Arr
     for row, _ in impacts:
         vehicles[row].crashed = True
         vehicles[row].impact = None
+        crashed[row] = True
+    return _Stepped(new_x, new_y, new_heading, new_speed, crashed, found)
 
 
 def _closest_lanes(x: Array, y: Array, heading: Array, road: StraightRoad) -> list[int] | None:
@@ -736,9 +1029,9 @@ def _closest_lanes(x: Array, y: Array, heading: Array, road: StraightRoad) -> li
     beyond = s - road.length
     before = 0.0 - s
     distance = np.abs(r) + np.where(beyond < 0, 0.0, beyond) + np.where(before < 0, 0.0, before) + 1.0 * angle[:, None]
-    if np.isnan(distance).any():
+    if np.count_nonzero(np.isnan(distance)):
         return None
-    return np.argmin(distance, axis=1).tolist()
+    return distance.argmin(axis=1).tolist()
 
 
 # -- collisions ---------------------------------------------------------------------------------------------
@@ -759,8 +1052,7 @@ def checked_pairs(vehicles: list[Vehicle], dt: float) -> list[tuple[int, int]]:
     changes nothing). Cars side by side on adjacent lanes are such pairs. One gather of every vehicle, one pass
     over all pairs: no per-pair Python.
     """
-    n = len(vehicles)
-    if n < 2:
+    if len(vehicles) < 2:
         return []
     state = np.array(
         [
@@ -770,10 +1062,19 @@ def checked_pairs(vehicles: list[Vehicle], dt: float) -> list[tuple[int, int]]:
         ],
         dtype=np.float64,
     )
-    checks = state[:, 7] != 0
-    if not checks.any():
+    x, y, heading, speed = state[:, :4].T
+    return _checked_pairs(x, y, heading, speed, state[:, 4:], dt)
+
+
+def _checked_pairs(x: Array, y: Array, heading: Array, speed: Array, body: Array, dt: float) -> list[tuple[int, int]]:
+    """:func:`checked_pairs` of the vehicles with these positions, headings, speeds and (n, 4) bodies (LENGTH,
+    WIDTH, diagonal, check_collisions), as the vehicles hold them."""
+    if x.size < 2:
         return []
-    x, y, heading, speed, length, width, diagonal = state[:, :7].T
+    checks = body[:, 3] != 0
+    if not np.count_nonzero(checks):
+        return []
+    length, width, diagonal = body[:, 0], body[:, 1], body[:, 2]
     reach = np.maximum(speed, 0.0) * dt
     first, second = _broad_phase(x, y, diagonal, reach, checks)
     if first.size == 0:
@@ -805,15 +1106,15 @@ def _broad_phase(x: Array, y: Array, diagonal: Array, reach: Array, checks: Arra
     arithmetic is monotone in its non-negative inputs, and the window is wider still by far more than the
     rounding of ``x + window``), then ``candidate_pairs``' own test, operand for operand, on those."""
     n = x.size
-    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+    if np.count_nonzero(~np.isfinite(x)) or np.count_nonzero(~np.isfinite(y)):
         return _all_pairs(x, y, diagonal, reach, checks)
     relative_slack, absolute_slack = BROAD_PHASE_SLACK
     widest_diagonal, widest_reach = diagonal.max(), reach.max()
     widest = ((widest_diagonal + widest_diagonal) / 2 + widest_reach) * (1 + relative_slack) + absolute_slack
     window = widest * (1 + 1e-9) + 1e-9
-    order = np.argsort(x, kind="stable")
+    order = x.argsort(kind="stable")
     xs = x[order]
-    counts = np.searchsorted(xs, xs + window, side="right") - np.arange(1, n + 1)  # partners after each, in x
+    counts = xs.searchsorted(xs + window, side="right") - np.arange(1, n + 1)  # partners after each, in x
     total = int(counts.sum())
     if total == 0:
         return np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
@@ -825,7 +1126,7 @@ def _broad_phase(x: Array, y: Array, diagonal: Array, reach: Array, checks: Arra
     close = (np.abs(x[second] - x[first]) <= bound) & (np.abs(y[second] - y[first]) <= bound)
     close &= checks[first] | checks[second]
     first, second = first[close], second[close]
-    lexicographic = np.argsort(first * n + second)
+    lexicographic = (first * n + second).argsort()
     return first[lexicographic], second[lexicographic]
 
 
