@@ -20,7 +20,7 @@ Columns of :func:`robustness_table` (one row per method and teacher):
 | ``drives`` | simulated drives (participants x block size) |
 | ``queries`` | mean questions per drive |
 | ``score`` | mean return under the participant's stated task |
-| ``gain``, ``gain_low``, ``gain_high`` | mean paired score gain over never asking and its 95% bootstrap CI |
+| ``gain``, ``gain_low``, ``gain_high`` | mean paired score gain over never asking and its 95% BCa bootstrap CI |
 | ``lane_adherence`` | mean share of 15 Hz sub-steps in the preferred lane, lane-priority participants |
 | ``speed_nonadherence`` | mean relative speed gap, speed-priority participants |
 | ``crash_rate``, ``crash_low``, ``crash_high`` | share of drives that crashed and its 95% Wilson interval |
@@ -34,9 +34,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from analysis.compare import crash_interval
+from analysis.stats import bootstrap_interval
 from analysis.sweeps.driving import NEVER_QUERY, DrivingPoint, DrivingSweepConfig, run_driving_points
 from analysis.teacher import Teacher
 from backend.compute import Compute
@@ -74,13 +74,17 @@ def robustness_jobs(
 def paired_gain_ci(
     gains: np.ndarray, rng: np.random.Generator, resamples: int = BOOTSTRAP_RESAMPLES
 ) -> tuple[float, float, float]:
-    """Mean of the drive-by-drive gains and its 95% percentile bootstrap interval (drives resampled)."""
-    if len(gains) < 2 or np.all(gains == gains[0]):
-        return float(np.mean(gains)), float(np.mean(gains)), float(np.mean(gains))
-    result = stats.bootstrap(
-        (gains,), np.mean, n_resamples=resamples, method="percentile", confidence_level=0.95, random_state=rng
-    )
-    return float(np.mean(gains)), float(result.confidence_interval.low), float(result.confidence_interval.high)
+    """Mean of the drive-by-drive gains and its 95% BCa bootstrap interval (drives resampled), the interval
+    of every claim of the analysis (:func:`analysis.stats.bootstrap_interval`)."""
+    mean = float(np.mean(gains))
+    if len(gains) < 2:
+        return mean, mean, mean
+
+    def resampled_mean(indices: np.ndarray) -> np.ndarray:
+        return np.array([gains[indices].mean()])
+
+    low, high = bootstrap_interval(resampled_mean, len(gains), rng, resamples)
+    return mean, float(low[0]), float(high[0])
 
 
 def cell_row(point: DrivingPoint, reference: DrivingPoint, teacher: Teacher | None, robot_beta: float, rng) -> dict:
