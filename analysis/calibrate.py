@@ -145,7 +145,7 @@ def calibrate_conditions(jobs: list[CalibrationJob], compute: Compute | None = N
     points: list[dict[float, DrivingPoint]] = [{} for _ in jobs]
     while pending := [index for index, search in enumerate(searches) if not search.done]:
         batch = [(configs[i], searches[i].method, searches[i].next_parameter()) for i in pending]
-        evaluated = run_driving_points(batch, compute)
+        evaluated = run_driving_points(batch, compute, desc="calibration")
         for index, point, (_, method, parameter) in zip(pending, evaluated, batch, strict=True):
             points[index][parameter] = point
             searches[index].record(parameter, point.point.mean_queries)

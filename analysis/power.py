@@ -122,7 +122,7 @@ def simulate_pool(
 ) -> pd.DataFrame:
     """The pool's measures, long form (:data:`POOL_COLUMNS`); ``row`` is each participant's scenario-order row."""
     jobs = pool_jobs(simulation, conditions, pool, block)
-    points = run_driving_points(jobs, compute)
+    points = run_driving_points(jobs, compute, desc="power: pool drives")
     rows = []
     for condition, (config, _, _), point in zip(conditions, jobs, points, strict=True):
         for k in range(pool):

@@ -125,7 +125,7 @@ def robustness_table(
 ) -> pd.DataFrame:
     """Run every cell and tabulate it (module docstring); bootstrap draws from ``seed``."""
     jobs = robustness_jobs(simulation, conditions, teachers)
-    points = run_driving_points(jobs, compute)
+    points = run_driving_points(jobs, compute, desc="robustness cells")
     reference, cells = points[0], points[1:]
     rng = np.random.default_rng(seed)
     rows = [cell_row(reference, reference, None, simulation.beta, rng)]

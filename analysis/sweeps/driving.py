@@ -386,12 +386,15 @@ def _run_chunk(job: tuple[DrivingSweepConfig, str, float, int, int]) -> tuple[Dr
 
 
 def run_driving_points(
-    jobs: list[tuple[DrivingSweepConfig, str, float]], compute: Compute | None = None
+    jobs: list[tuple[DrivingSweepConfig, str, float]],
+    compute: Compute | None = None,
+    desc: str = "driving sweep",
 ) -> list[DrivingPoint]:
     """Run points on ``compute``'s engine (default: local processes, one per core), in job order; each point's
-    drives run as :func:`chunks` of their own, so the results are those of :func:`run_driving_point`."""
+    drives run as :func:`chunks` of their own, so the results are those of :func:`run_driving_point`.
+    ``desc`` names the progress bar, which counts chunks."""
     pieces = [(point, *job, first, stop) for point, job in enumerate(jobs) for first, stop in chunks(job[0])]
-    results = run_jobs(_run_chunk, [piece[1:] for piece in pieces], compute, desc="driving sweep (chunks)")
+    results = run_jobs(_run_chunk, [piece[1:] for piece in pieces], compute, desc=f"{desc} (chunks)")
     drives: list[list[DrivingEpisode]] = [[] for _ in jobs]
     for piece, chunk in zip(pieces, results, strict=True):
         drives[piece[0]].extend(chunk)

@@ -67,7 +67,7 @@ def run_jobs(
     done = len(jobs) - len(pending)
     with (
         stop_on_sigterm(),
-        tqdm(total=len(jobs), initial=done, desc=desc, unit="point") as progress,
+        tqdm(total=len(jobs), initial=done, desc=desc, unit="job") as progress,
         closing(_engine(compute, _Call(function), pending)) as finished,
     ):
         for index, result in finished:
