@@ -17,7 +17,7 @@ from tqdm import tqdm
 from backend.compute.cache import JobCache, job_key
 from backend.compute.local import run_local
 from backend.compute.settings import Compute
-from backend.compute.signals import stop_on_sigterm
+from backend.compute.signals import stop_on_signals
 from backend.compute.threads import use_one_thread
 
 Job = TypeVar("Job")
@@ -66,7 +66,7 @@ def run_jobs(
             pending.append((index, job))
     done = len(jobs) - len(pending)
     with (
-        stop_on_sigterm(),
+        stop_on_signals() as stop_requested,
         tqdm(total=len(jobs), initial=done, desc=desc, unit="job") as progress,
         closing(_engine(compute, _Call(function), pending)) as finished,
     ):
@@ -75,4 +75,6 @@ def run_jobs(
             if cache is not None:
                 cache.put(keys[index], result)
             progress.update()
+            stop_requested()  # a stop whose exception was dropped ends the run here, one result later
+        stop_requested()
     return cast(list[Result], results)

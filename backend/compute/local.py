@@ -5,8 +5,9 @@ what makes each one end its workers:
 
 - Ctrl-C (SIGINT reaches the whole process group): workers ignore it, the parent's KeyboardInterrupt leaves
   the pool's ``with`` block, which terminates them.
-- SIGTERM of the parent: :func:`backend.compute.signals.stop_on_sigterm` turns it into ``SystemExit``, with
-  the same effect (by default SIGTERM killed the parent alone and left its workers computing).
+- SIGTERM of the parent: :func:`backend.compute.signals.stop_on_signals` turns it into ``SystemExit``, with
+  the same effect (by default SIGTERM killed the parent alone and left its workers computing); it also
+  makes sure neither exception is lost where the handler's raise lands in a finaliser.
 - The parent killed outright (SIGKILL, a crash): each worker watches its parent's pid from a thread and
   exits within :data:`PARENT_POLL_S` of losing it.
 """
