@@ -459,7 +459,7 @@ def calibrate(
 
 def robustness(
     protocol: Annotated[Path, typer.Option(help="Calibrated protocol: its conditions, library and seeds.")],
-    out: Annotated[Path, typer.Option(help="Folder for robustness.csv and robustness.png.")],
+    out: Annotated[Path, typer.Option(help="Folder for robustness.csv, differences.csv and robustness.png.")],
     participants: Annotated[int, typer.Option(help="Simulated participants (blocks) per cell.")] = 8,
     seed: Annotated[int, typer.Option(help="Seed of the participants, traffic, answers and bootstrap.")] = 0,
     model_dir: Annotated[Path | None, typer.Option(help="Folder of the network (default: the shipped one).")] = None,
@@ -469,7 +469,14 @@ def robustness(
 ) -> None:
     """Each condition at its calibrated parameter, answered by teachers at 1/2, 1 and 2 times the robot's beta
     with mistake rates 0, 0.1 and 0.2, on the same drives (analysis.robustness)."""
-    from analysis.robustness import Condition, plot_robustness, robustness_table, teacher_grid
+    from analysis.robustness import (
+        Condition,
+        method_differences,
+        plot_robustness,
+        robustness_table,
+        run_grid,
+        teacher_grid,
+    )
     from analysis.sweeps.driving import DrivingSweepConfig, expert_config
     from backend.server.protocol.loader import load_protocol
     from models.driving.artifact import PRETRAINED_DIR
@@ -499,12 +506,15 @@ def robustness(
     )
     conditions = [Condition(c.method, c.parameter) for c in loaded.conditions]
     compute = compute_for(workers, scheduler, cache)
-    table = robustness_table(simulation, conditions, teacher_grid(robot_beta), seed=seed, compute=compute)
+    grid = run_grid(simulation, conditions, teacher_grid(robot_beta), compute=compute)
+    table = robustness_table(grid, seed=seed)
     out.mkdir(parents=True, exist_ok=True)
     table.to_csv(out / "robustness.csv", index=False, float_format="%.6g")
+    if any(c.method == "evoi" for c in conditions):
+        method_differences(grid, "evoi", seed=seed).to_csv(out / "differences.csv", index=False, float_format="%.6g")
     plot_robustness(table, out / "robustness.png")
     typer.echo(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
-    typer.echo(f"wrote {out / 'robustness.csv'} and {out / 'robustness.png'}")
+    typer.echo(f"wrote {out / 'robustness.csv'}, {out / 'differences.csv'} and {out / 'robustness.png'}")
 
 
 def power(
