@@ -33,10 +33,21 @@ def spawned_workers(parent: psutil.Process) -> list[psutil.Process]:
         return []
 
 
+def _as_from_a_terminal() -> None:
+    """Ctrl-C's default disposition in the child, as a command typed in a terminal has it. A process started
+    in the background by a non-interactive shell inherits SIGINT ignored (bash does that for ``cmd &``), and
+    so do its children: a test run launched that way would otherwise start a sweep that cannot hear Ctrl-C
+    (it did, twice, in this session's fresh-clone CI runs)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def stop_mid_run(command: list[str], cache: Path, how: str, log: Path) -> tuple[int, list[psutil.Process]]:
     """Start ``command``, stop it ``how`` once a job is cached; its exit code and what it left running."""
     env = {**os.environ, "INTERJECT_JOB_CACHE_DIR": str(cache)}
-    with log.open("wb") as err, started(command, env=env, stdout=subprocess.DEVNULL, stderr=err) as run:
+    with (
+        log.open("wb") as err,
+        started(command, env=env, stdout=subprocess.DEVNULL, stderr=err, preexec_fn=_as_from_a_terminal) as run,
+    ):
         parent = psutil.Process(run.pid)
         wait_for(lambda: len(spawned_workers(parent)) == 2, 120, "two pool workers")
         wait_for(lambda: any(cache.rglob("*.pkl")), 120, "a finished job")
