@@ -11,10 +11,11 @@ from backend.envs.fastroad import FastRoad
 from backend.envs.highway import InterjectHighwayEnv
 
 ALL_SEEDS = tuple(range(100))
-#: The part of the 100 seeds that CI runs (``ci_subset``): ten seeds spread over the range, a different traffic
-#: draw each, enough to catch a fast path that breaks on an ordinary episode; every seed runs in
-#: ``make test-expensive``, which is the check to run before changing the road.
-CI_SEEDS = ALL_SEEDS[4::10]  # 4, 14, ..., 94
+#: The part of the 100 seeds that CI runs (``ci_subset``): five seeds spread over the range, a different traffic
+#: draw each (with the default suite's two, seven per road), enough to catch a fast path that breaks on an
+#: ordinary episode and half of what ten cost CI; every seed runs in ``make test-expensive``, which is the check
+#: to run before changing the road.
+CI_SEEDS = ALL_SEEDS[4::20]  # 4, 24, 44, 64, 84
 STEPS = 40  # policy steps = simulated seconds of the paper's episode
 
 
